@@ -1,0 +1,53 @@
+"""JSON encoding shared by the API, the WebSocket and the CLI: orjson, finite numbers only."""
+
+from __future__ import annotations
+
+import math
+from typing import Any
+
+import numpy as np
+import orjson
+
+_OPTIONS = orjson.OPT_SERIALIZE_NUMPY | orjson.OPT_NON_STR_KEYS
+
+
+class NonFiniteError(ValueError):
+    """A NaN or an infinity was about to leave the program."""
+
+
+def _check(obj: Any, path: str) -> None:
+    if isinstance(obj, float):
+        if not math.isfinite(obj):
+            raise NonFiniteError(f"non-finite number at {path or 'top level'}")
+    elif isinstance(obj, np.ndarray):
+        if obj.dtype.kind in "fc" and not np.isfinite(obj).all():
+            raise NonFiniteError(f"non-finite number in array at {path or 'top level'}")
+    elif isinstance(obj, dict):
+        for key, value in obj.items():
+            _check(value, f"{path}.{key}")
+    elif isinstance(obj, (list, tuple)):
+        try:  # fast path: a flat list of numbers
+            flat_ok = all(map(math.isfinite, obj))
+        except TypeError:  # nested lists, strings, dicts: walk them
+            for i, value in enumerate(obj):
+                _check(value, f"{path}[{i}]")
+        else:
+            if not flat_ok:
+                raise NonFiniteError(f"non-finite number in list at {path or 'top level'}")
+    elif isinstance(obj, np.floating) and not np.isfinite(obj):
+        raise NonFiniteError(f"non-finite number at {path or 'top level'}")
+
+
+def dumps(obj: Any) -> bytes:
+    """Serialise ``obj`` to JSON bytes, refusing NaN and infinities anywhere.
+
+    orjson alone would silently write ``null`` for them; pidlab's contract is that
+    every number it returns is finite, so a non-finite value is a bug to surface.
+    """
+    _check(obj, "")
+    return orjson.dumps(obj, option=_OPTIONS)
+
+
+def loads(data: bytes | str) -> Any:
+    """Parse JSON (orjson refuses NaN/Infinity literals)."""
+    return orjson.loads(data)
