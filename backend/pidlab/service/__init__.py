@@ -1,0 +1,1 @@
+"""Service layer: settings, the SQLite store, sessions off the event loop, subscribers, limits."""

@@ -1,0 +1,124 @@
+"""Per-session fan-out of stream frames from a worker thread to WebSocket subscribers."""
+
+from __future__ import annotations
+
+import asyncio
+import threading
+from collections import deque
+
+
+class SubscriberDropped(Exception):
+    """The subscriber fell too far behind and was cut off."""
+
+
+class Subscriber:
+    """One WebSocket's bounded queue of frames (JSON text), fed on its own event loop.
+
+    Only the event loop that created it touches the queue: the hub schedules
+    :meth:`_offer` and :meth:`_finish` with ``loop.call_soon_threadsafe``. When
+    the queue is full the subscriber is dropped instead of waiting, so a slow
+    reader never holds up the session or the other readers.
+    """
+
+    def __init__(self, loop: asyncio.AbstractEventLoop, limit: int) -> None:
+        self.loop = loop
+        self.limit = limit
+        self._frames: deque[str] = deque()
+        self._wakeup = asyncio.Event()
+        self._end: str | None = None
+        self.dropped = False
+
+    def _offer(self, text: str) -> None:
+        if self.dropped or self._end is not None:
+            return
+        if len(self._frames) >= self.limit:
+            self.dropped = True
+            self._frames.clear()
+        else:
+            self._frames.append(text)
+        self._wakeup.set()
+
+    def _finish(self, end_text: str) -> None:
+        self._end = end_text
+        self._wakeup.set()
+
+    async def next(self) -> tuple[str, bool]:
+        """The next frame and whether it is the final ``end`` frame.
+
+        Raises
+        ------
+        SubscriberDropped
+            When the queue overflowed.
+        """
+        while True:
+            if self.dropped:
+                raise SubscriberDropped
+            if self._frames:
+                return self._frames.popleft(), False
+            if self._end is not None:
+                return self._end, True
+            self._wakeup.clear()
+            await self._wakeup.wait()
+
+
+class Hub:
+    """Frames of one session so far, plus the subscribers waiting for more.
+
+    ``publish`` and ``close`` are called from the session's worker thread;
+    ``subscribe`` and ``unsubscribe`` from an event loop. A subscriber gets the
+    backlog and every later frame exactly once, in order.
+    """
+
+    def __init__(self) -> None:
+        self._lock = threading.Lock()
+        self._frames: list[str] = []
+        self._subscribers: set[Subscriber] = set()
+        self._end: str | None = None
+
+    @property
+    def n_frames(self) -> int:
+        """How many episode frames were published."""
+        return len(self._frames)
+
+    def subscribe(self, limit: int) -> tuple[list[str], Subscriber]:
+        """Register a subscriber on the running loop; return the backlog and the subscriber."""
+        sub = Subscriber(asyncio.get_running_loop(), limit)
+        with self._lock:
+            backlog = list(self._frames)
+            if self._end is not None:
+                sub._finish(self._end)
+            else:
+                self._subscribers.add(sub)
+        return backlog, sub
+
+    def unsubscribe(self, sub: Subscriber) -> None:
+        """Forget a subscriber (idempotent)."""
+        with self._lock:
+            self._subscribers.discard(sub)
+
+    def publish(self, text: str) -> None:
+        """Hand one frame to every subscriber (thread-safe, never blocks on a reader)."""
+        with self._lock:
+            if self._end is not None:
+                return
+            self._frames.append(text)
+            self._schedule("_offer", text)
+
+    def close(self, end_text: str) -> None:
+        """Send the final frame to everyone; later subscribers get it straight away."""
+        with self._lock:
+            if self._end is not None:
+                return
+            self._end = end_text
+            self._schedule("_finish", end_text)
+            self._subscribers.clear()
+
+    def _schedule(self, method: str, text: str) -> None:
+        dead = []
+        for sub in self._subscribers:
+            try:
+                sub.loop.call_soon_threadsafe(getattr(sub, method), text)
+            except RuntimeError:  # that subscriber's loop is closed
+                dead.append(sub)
+        for sub in dead:
+            self._subscribers.discard(sub)

@@ -1,0 +1,143 @@
+"""Hub fan-out, the token bucket and the credentials, without a server."""
+
+from __future__ import annotations
+
+import asyncio
+import threading
+
+import pytest
+
+from pidlab.service.hub import Hub, SubscriberDropped
+from pidlab.service.identity import ACCESS_COOKIE, INSTRUCTOR_COOKIE, Credentials
+from pidlab.service.limits import LimitExceeded, RateLimiter
+from pidlab.service.settings import Settings, default_data_dir
+
+
+async def _drain(sub) -> list[str]:  # type: ignore[no-untyped-def]
+    out = []
+    while True:
+        text, end = await sub.next()
+        out.append(text)
+        if end:
+            return out
+
+
+def test_hub_backlog_then_live_frames_in_order() -> None:
+    async def main() -> None:
+        hub = Hub()
+        hub.publish("f0")
+        backlog, early = hub.subscribe(limit=100)
+        assert backlog == ["f0"]
+
+        def worker() -> None:
+            for i in range(1, 50):
+                hub.publish(f"f{i}")
+            hub.close("end")
+
+        t = threading.Thread(target=worker)
+        t.start()
+        got = await _drain(early)
+        t.join()
+        assert got == [f"f{i}" for i in range(1, 50)] + ["end"]
+        late_backlog, late = hub.subscribe(limit=1)  # after the end: backlog + end only
+        assert late_backlog == [f"f{i}" for i in range(50)]
+        assert await _drain(late) == ["end"]
+
+    asyncio.run(main())
+
+
+def test_hub_drops_a_full_subscriber_without_blocking_others() -> None:
+    async def main() -> None:
+        hub = Hub()
+        _, slow = hub.subscribe(limit=3)
+        _, fast = hub.subscribe(limit=1000)
+        done = threading.Event()
+
+        def worker() -> None:
+            for i in range(20):
+                hub.publish(f"f{i}")
+            hub.close("end")
+            done.set()
+
+        threading.Thread(target=worker).start()
+        got = await _drain(fast)  # the slow one never reads, the fast one still gets all
+        assert got == [f"f{i}" for i in range(20)] + ["end"]
+        assert done.is_set()
+        with pytest.raises(SubscriberDropped):
+            await slow.next()
+
+    asyncio.run(main())
+
+
+def test_token_bucket() -> None:
+    now = [0.0]
+    limiter = RateLimiter(rate=2.0, capacity=3.0, clock=lambda: now[0])
+    assert [limiter.acquire("a") for _ in range(3)] == [0.0, 0.0, 0.0]
+    assert limiter.acquire("a") == pytest.approx(0.5)
+    assert limiter.acquire("b") == 0.0  # buckets are per key
+    now[0] = 1.0  # two tokens back
+    assert [limiter.acquire("a") for _ in range(2)] == [0.0, 0.0]
+    assert limiter.acquire("a") > 0
+    assert LimitExceeded("x", 0.2).retry_after == 1
+    assert LimitExceeded("x", 2.5).retry_after == 3
+
+
+def test_bucket_memory_is_bounded() -> None:
+    limiter = RateLimiter(rate=1.0, capacity=1.0, max_keys=10)
+    for i in range(100):
+        limiter.acquire(str(i))
+    assert len(limiter._buckets) == 10
+
+
+def test_identity_cookies_are_signed() -> None:
+    creds = Credentials(b"k" * 32, None, None)
+    ident, cookie = creds.new_identity()
+    assert creds.parse_identity(cookie) == ident
+    assert creds.parse_identity(ident + ".forged") is None
+    assert creds.parse_identity("x") is None and creds.parse_identity(None) is None
+    other = Credentials(b"j" * 32, None, None)
+    assert other.parse_identity(cookie) is None
+    assert creds.label(ident).startswith("guest-") and ident not in creds.label(ident)
+    assert creds.is_authorized({}, None)  # no access code: open
+    assert not creds.is_instructor({}, None)  # and nobody is instructor
+
+
+def test_access_and_instructor_codes() -> None:
+    creds = Credentials(b"k" * 32, "letmein", "teach")
+    assert creds.access_required and creds.instructor_enabled
+    assert creds.check_code("wrong", "student") is None
+    token = creds.check_code("letmein", "student")
+    assert token is not None and "letmein" not in token
+    assert creds.is_authorized({ACCESS_COOKIE: token}, None)
+    assert not creds.is_authorized({ACCESS_COOKIE: token + "x"}, None)
+    assert creds.is_authorized({}, "letmein") and not creds.is_authorized({}, "nope")
+    assert creds.check_code("letmein", "instructor") is None
+    itok = creds.check_code("teach", "instructor")
+    assert itok is not None
+    assert creds.is_instructor({INSTRUCTOR_COOKIE: itok}, None)
+    assert creds.is_authorized({INSTRUCTOR_COOKIE: itok}, None)
+    assert not creds.is_instructor({ACCESS_COOKIE: token}, None)
+    fallback = Credentials(b"k" * 32, "letmein", None)  # instructor falls back to the access code
+    assert fallback.check_code("letmein", "instructor") is not None
+
+
+def test_settings_from_env(tmp_path) -> None:  # type: ignore[no-untyped-def]
+    s = Settings.from_env({
+        "PIDLAB_DATA_DIR": str(tmp_path), "PIDLAB_MAX_RUNNING": "4", "PIDLAB_RATE": "5",
+        "PIDLAB_ALLOWED_ORIGINS": "https://a.example/, http://b.example:8080",
+        "PIDLAB_ACCESS_CODE": "secret-code", "PIDLAB_INSTRUCTOR_CODE": "",
+    })
+    assert s.data_dir == tmp_path and s.max_running == 4 and s.rate == 5.0
+    assert s.bucket_size == 15.0
+    assert s.allowed_origins == ("https://a.example", "http://b.example:8080")
+    assert s.access_code == "secret-code" and s.instructor_code is None
+    assert s.effective_instructor_code == "secret-code"
+    assert "secret-code" not in repr(s)
+    defaults = Settings.from_env({"XDG_DATA_HOME": str(tmp_path / "xdg")})
+    assert defaults.data_dir == tmp_path / "xdg" / "pidlab"
+    assert (defaults.max_running, defaults.max_queued, defaults.max_per_user) == (2, 100, 3)
+    assert default_data_dir({}).parts[-3:] == (".local", "share", "pidlab")
+    with pytest.raises(ValueError, match="PIDLAB_MAX_RUNNING"):
+        Settings.from_env({"PIDLAB_MAX_RUNNING": "two"})
+    with pytest.raises(ValueError, match="PIDLAB_RATE"):
+        Settings.from_env({"PIDLAB_RATE": "nan"})
