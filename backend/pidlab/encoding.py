@@ -38,14 +38,23 @@ def _check(obj: Any, path: str) -> None:
         raise NonFiniteError(f"non-finite number at {path or 'top level'}")
 
 
-def dumps(obj: Any) -> bytes:
+def _default(obj: Any) -> Any:
+    if isinstance(obj, np.ndarray):  # orjson serialises only C-contiguous arrays natively
+        return obj.tolist()
+    if isinstance(obj, np.generic):
+        return obj.item()
+    raise TypeError(f"cannot serialise {type(obj).__name__}")
+
+
+def dumps(obj: Any, *, indent: bool = False) -> bytes:
     """Serialise ``obj`` to JSON bytes, refusing NaN and infinities anywhere.
 
     orjson alone would silently write ``null`` for them; pidlab's contract is that
     every number it returns is finite, so a non-finite value is a bug to surface.
     """
     _check(obj, "")
-    return orjson.dumps(obj, option=_OPTIONS)
+    return orjson.dumps(obj, default=_default,
+                        option=_OPTIONS | (orjson.OPT_INDENT_2 if indent else 0))
 
 
 def loads(data: bytes | str) -> Any:

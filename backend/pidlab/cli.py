@@ -1,0 +1,107 @@
+"""Command line: ``pidlab serve`` (dashboard + API) and ``pidlab run SPEC.json`` (offline jobs)."""
+
+from __future__ import annotations
+
+import argparse
+import os
+import secrets
+import sys
+from datetime import datetime, timezone
+from pathlib import Path
+from typing import Any
+
+from pidlab import __version__
+from pidlab.core import jobs
+from pidlab.core.errors import PidlabError
+from pidlab.encoding import dumps, loads
+
+KINDS = ("probe", "simulation", "session")
+
+
+def _serve(args: argparse.Namespace) -> int:
+    import uvicorn
+
+    host = args.host or os.environ.get("PIDLAB_HOST") or "127.0.0.1"
+    port = args.port or int(os.environ.get("PIDLAB_PORT") or 8000)
+    uvicorn.run("pidlab.api.main:create_app", factory=True, host=host, port=port,
+                log_level=args.log_level, proxy_headers=False)
+    return 0
+
+
+def run_spec(spec: dict[str, Any], progress: Any = None) -> dict[str, Any]:
+    """Run one ``{"kind": ..., **body}`` job; return exactly what the API would return."""
+    if not isinstance(spec, dict):
+        raise PidlabError("the spec must be a JSON object with a 'kind'", ())
+    kind = spec.get("kind")
+    if kind not in KINDS:
+        raise PidlabError(f"kind must be one of {', '.join(KINDS)}", ("kind",))
+    body = {k: v for k, v in spec.items() if k != "kind"}
+    if kind == "probe":
+        return jobs.run_probe(body)
+    if kind == "simulation":
+        return jobs.run_simulation(body)
+    run = jobs.prepare_session(body)
+    created = datetime.now(timezone.utc).isoformat()
+    episodes = []
+    for record in run:
+        episodes.append(record.to_dict())
+        if progress is not None:
+            progress(f"episode {record.index}/{run.request['max_episodes']}  "
+                     f"cost {record.cost:.6g}  {run.status}")
+    summary = run.outcome()
+    if progress is not None:
+        progress(f"{run.status}: {run.reason}")
+    doc = jobs.session_document(secrets.token_urlsafe(24), status=run.status, reason=run.reason,
+                                episodes=episodes, summary=summary)
+    doc.update(created_at=created, updated_at=datetime.now(timezone.utc).isoformat(), mine=True)
+    return doc
+
+
+def _run(args: argparse.Namespace) -> int:
+    try:
+        spec = loads(Path(args.spec).read_bytes())
+    except OSError as exc:
+        print(f"pidlab run: cannot read {args.spec}: {exc.strerror}", file=sys.stderr)
+        return 2
+    except ValueError as exc:
+        print(f"pidlab run: {args.spec} is not valid JSON: {exc}", file=sys.stderr)
+        return 2
+    try:
+        result = run_spec(spec, progress=lambda line: print(line, file=sys.stderr, flush=True))
+    except PidlabError as err:
+        where = ".".join(str(part) for part in err.loc)
+        print(f"pidlab run: {where + ': ' if where else ''}{err.msg}", file=sys.stderr)
+        return 2
+    data = dumps(result, indent=True) + b"\n"
+    if args.out:
+        Path(args.out).write_bytes(data)
+    else:
+        sys.stdout.buffer.write(data)
+        sys.stdout.flush()
+    return 0
+
+
+def build_parser() -> argparse.ArgumentParser:
+    parser = argparse.ArgumentParser(prog="pidlab", description=__doc__)
+    parser.add_argument("--version", action="version", version=f"pidlab {__version__}")
+    sub = parser.add_subparsers(dest="command", required=True)
+    serve = sub.add_parser("serve", help="start the dashboard and the API")
+    serve.add_argument("--host", default=None, help="bind address (default $PIDLAB_HOST or 127.0.0.1)")
+    serve.add_argument("--port", type=int, default=None, help="port (default $PIDLAB_PORT or 8000)")
+    serve.add_argument("--log-level", default="info",
+                       choices=["critical", "error", "warning", "info", "debug"])
+    serve.set_defaults(func=_serve)
+    run = sub.add_parser("run", help="run one probe, simulation or session offline")
+    run.add_argument("spec", help='JSON file {"kind": "probe" | "simulation" | "session", ...body}')
+    run.add_argument("--out", help="write the result here instead of stdout")
+    run.set_defaults(func=_run)
+    return parser
+
+
+def main(argv: list[str] | None = None) -> int:
+    args = build_parser().parse_args(argv)
+    return int(args.func(args))
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,1 @@
+"""Numerical core of pidlab: plants, controllers, the closed-loop engine, probe, learner, metrics."""

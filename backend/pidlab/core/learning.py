@@ -1,0 +1,175 @@
+"""Episode-by-episode learning of matrix PID gains (eqs. 27, 29, 31) with a divergence guard."""
+
+from __future__ import annotations
+
+import threading
+from collections.abc import Iterator
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+
+from pidlab.core.controllers import Controller, Gains
+from pidlab.core.plants.base import Plant
+from pidlab.core.scenario import Scenario
+from pidlab.core.simulate import LearningLaw, Trajectory, simulate
+
+#: An episode whose cost exceeds this multiple of the first episode's cost has diverged.
+COST_BLOWUP = 1e4
+FRAME_POINTS = 300
+
+
+@dataclass(frozen=True)
+class StopRule:
+    """Stop once the cost is flat: |Δcost| / cost < ``tolerance`` for ``patience`` episodes."""
+
+    max_episodes: int = 52
+    tolerance: float = 1e-3
+    patience: int = 3
+
+
+@dataclass
+class EpisodeRecord:
+    """One finished episode: its index (from 1), cost, the gains it ended with, its run."""
+
+    index: int
+    cost: float
+    gains: Gains
+    trajectory: Trajectory
+
+    def to_dict(self) -> dict[str, Any]:
+        return {"index": self.index, "cost": self.cost, "gains": self.gains.to_dict()}
+
+    def to_frame(self, max_points: int = FRAME_POINTS) -> dict[str, Any]:
+        """The WebSocket ``episode`` frame (trajectory decimated)."""
+        return {"type": "episode", **self.to_dict(), **self.trajectory.to_dict(max_points)}
+
+
+def convergence(jacobian_true: np.ndarray, jacobian_est: np.ndarray, eta: float) -> dict[str, Any]:
+    """Eq. 21: spectral radius of I − η J Ĵᵀ and the largest η that keeps it below 1.
+
+    Parameters
+    ----------
+    jacobian_true : (q, p) array, J (the plant's exact one, or Ĵ when none is known)
+    jacobian_est : (q, p) array, Ĵ used by the learner
+    eta : float, learning rate η
+
+    Returns
+    -------
+    dict
+        ``spectral_radius``; ``eta_max`` = min over eigenvalues μ of J Ĵᵀ of 2 Re μ / |μ|²
+        (0 when some μ has Re μ ≤ 0: no η converges); ``eigenvalues`` of J Ĵᵀ as
+        ``[re, im]`` pairs; ``verdict`` in plain words.
+    """
+    m = jacobian_true @ jacobian_est.T
+    mu = np.linalg.eigvals(m)
+    rho = float(np.max(np.abs(1.0 - eta * mu)))
+    scale = float(np.max(np.abs(mu))) if mu.size else 0.0
+    tiny = np.abs(mu) <= 1e-12 * max(scale, 1e-300)
+    live = mu[~tiny]
+    if live.size == 0 or np.any(live.real <= 0):
+        eta_max = 0.0
+    else:
+        eta_max = float(np.min(2.0 * live.real / np.abs(live) ** 2))
+    rho_text = f"1 − {1 - rho:.3g}" if 0.999 < rho < 1 else f"{rho:.4g}"
+    if eta_max == 0.0 and live.size and np.any(live.real <= 0):
+        verdict = ("J Ĵᵀ has an eigenvalue with a non-positive real part: the estimated Jacobian "
+                   "points the wrong way for some output direction, and no learning rate "
+                   "converges. Check the signs of Ĵ.")
+    elif np.any(tiny):
+        verdict = (f"ρ = {rho_text}: J Ĵᵀ is singular (fewer effective inputs than outputs, or a "
+                   "degenerate Ĵ), so some output direction cannot be corrected.")
+    elif rho < 1:
+        verdict = (f"ρ = {rho_text} < 1: learning converges for η = {eta:g} "
+                   f"(any 0 < η < {eta_max:.4g} does).")
+    else:
+        verdict = (f"ρ = {rho_text} ≥ 1: η = {eta:g} is too large and learning would diverge; "
+                   f"choose 0 < η < {eta_max:.4g}.")
+    return {
+        "spectral_radius": rho,
+        "eta_max": eta_max,
+        "eta": eta,
+        "eigenvalues": [[float(z.real), float(z.imag)] for z in mu],
+        "verdict": verdict,
+    }
+
+
+class Learner:
+    """Repeats one scenario, learning the PID gains online, one :class:`EpisodeRecord` per step.
+
+    Iterate it to run; :meth:`stop` (thread-safe) ends it before the next episode.
+    Afterwards ``status`` is ``converged``, ``max_episodes``, ``stopped`` or ``diverged``
+    and ``reason`` says why in plain words; :meth:`best_gains` are the gains that entered
+    the lowest-cost episode (the ones that earned that cost).
+    """
+
+    def __init__(self, plant: Plant, scenario: Scenario, pid: Controller, law: LearningLaw,
+                 rule: StopRule) -> None:
+        self.plant = plant
+        self.scenario = scenario
+        self.pid = pid
+        self.law = law
+        self.rule = rule
+        self.gains = pid.gains.copy()
+        self.status = "running"
+        self.reason: str | None = None
+        self.best_cost = float("inf")
+        self.best_episode = 0
+        self._best_gains = pid.gains.copy()
+        self.best_trajectory: Trajectory | None = None
+        self._stop = threading.Event()
+
+    def stop(self) -> None:
+        self._stop.set()
+
+    def best_gains(self) -> Gains:
+        return self._best_gains
+
+    def __iter__(self) -> Iterator[EpisodeRecord]:
+        flat = 0
+        first_cost: float | None = None
+        previous: float | None = None
+        for index in range(1, self.rule.max_episodes + 1):
+            if self._stop.is_set():
+                self._end("stopped", f"stopped by the user after {index - 1} episodes")
+                return
+            entering = self.gains.copy()
+            limit = COST_BLOWUP * first_cost if first_cost else np.inf
+            traj = simulate(self.plant, self.scenario, self.pid, self.law, self.gains,
+                            learn=True, cost_limit=limit)
+            gains_ok = all(np.isfinite(m).all() for m in (self.gains.Kp, self.gains.Ki, self.gains.Kd))
+            if traj.diverged or not gains_ok or not np.isfinite(traj.cost):
+                what = traj.reason or "the gains became infinite"
+                self.gains = entering
+                self._end("diverged", self._diverged_reason(index, what))
+                return
+            if traj.cost < self.best_cost:
+                self.best_cost, self.best_episode = traj.cost, index
+                self._best_gains = entering
+                self.best_trajectory = traj
+            first_cost = first_cost if first_cost is not None else traj.cost
+            yield EpisodeRecord(index, traj.cost, self.gains.copy(), traj)
+            if previous is not None:
+                change = abs(previous - traj.cost) / max(abs(previous), 1e-300)
+                flat = flat + 1 if change < self.rule.tolerance else 0
+                if flat >= self.rule.patience:
+                    self._end("converged", f"the episode cost stopped changing (less than "
+                              f"{self.rule.tolerance:g} relative for {self.rule.patience} "
+                              f"episodes) after {index} episodes")
+                    return
+            previous = traj.cost
+        self._end("max_episodes", f"reached the limit of {self.rule.max_episodes} episodes; the "
+                  "cost was still changing")
+
+    def _diverged_reason(self, index: int, what: str) -> str:
+        if self.best_episode:
+            kept = (f"kept the gains that entered episode {self.best_episode} "
+                    f"(lowest cost {self.best_cost:.4g})")
+        else:
+            kept = "kept the initial gains"
+        return (f"the loop went unstable in episode {index}: {what}; {kept}. "
+                "Lower η or the weights, or use a smaller disturbance.")
+
+    def _end(self, status: str, reason: str) -> None:
+        self.status = status
+        self.reason = reason

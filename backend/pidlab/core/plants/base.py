@@ -1,0 +1,196 @@
+"""The plant interface: a discrete-time process with a fixed sample time."""
+
+from __future__ import annotations
+
+from abc import ABC, abstractmethod
+from dataclasses import dataclass, field
+from typing import Any
+
+import control
+import numpy as np
+
+from pidlab.core.errors import DimensionError, ParameterError
+
+# Kernel plant kinds understood by the compiled engine (pidlab.core.simulate).
+KIND_LINEAR = 0
+KIND_QUADRUPLE_TANK = 1
+
+
+@dataclass(frozen=True)
+class Signal:
+    """A named input or output with its unit."""
+
+    name: str
+    unit: str
+
+    def to_dict(self) -> dict[str, str]:
+        return {"name": self.name, "unit": self.unit}
+
+
+@dataclass(frozen=True)
+class KernelModel:
+    """Plain arrays the compiled engine needs to step a plant.
+
+    Attributes
+    ----------
+    kind : int
+        ``KIND_LINEAR`` (x⁺ = Φx + Γu) or ``KIND_QUADRUPLE_TANK``.
+    Phi : (n, n) array
+    Gamma : (n, p) array
+    H : (q, n) array
+        Output matrix, y = H x (every plant here has a linear read-out).
+    params : (m,) array
+        Physical parameters of a nonlinear plant (empty for linear ones).
+    """
+
+    kind: int
+    Phi: np.ndarray
+    Gamma: np.ndarray
+    H: np.ndarray
+    params: np.ndarray = field(default_factory=lambda: np.zeros(0))
+
+
+@dataclass(frozen=True)
+class LinearModel:
+    """A linear model, continuous (``dt`` = 0) or discrete, as four matrices."""
+
+    A: np.ndarray
+    B: np.ndarray
+    C: np.ndarray
+    D: np.ndarray
+    dt: float = 0.0
+
+    def to_dict(self) -> dict[str, Any]:
+        return {"A": self.A, "B": self.B, "C": self.C, "D": self.D}
+
+
+def zoh(model: LinearModel, dt: float) -> tuple[np.ndarray, np.ndarray]:
+    """Zero-order-hold discretisation with python-control.
+
+    Returns
+    -------
+    Phi : (n, n) array
+    Gamma : (n, p) array
+    """
+    sysd = control.sample_system(control.ss(model.A, model.B, model.C, model.D), dt, method="zoh")
+    return np.asarray(sysd.A, dtype=float), np.asarray(sysd.B, dtype=float)
+
+
+class Plant(ABC):
+    """A discrete-time process sampled every ``dt`` seconds.
+
+    Subclasses set the attributes below and implement :meth:`kernel_model`,
+    :meth:`steady_state` and :meth:`defaults`.
+    """
+
+    id: str
+    name: str
+    inputs: tuple[Signal, ...]
+    outputs: tuple[Signal, ...]
+    states: tuple[Signal, ...]
+    dt: float
+    linear: bool
+    #: |y| or |u| beyond this means the loop has blown up (in the plant's units).
+    divergence_limit: float = 1e6
+    params: dict[str, Any]
+
+    @property
+    def n_inputs(self) -> int:
+        return len(self.inputs)
+
+    @property
+    def n_outputs(self) -> int:
+        return len(self.outputs)
+
+    @property
+    def n_states(self) -> int:
+        return len(self.states)
+
+    @abstractmethod
+    def kernel_model(self) -> KernelModel:
+        """Arrays for the compiled engine."""
+
+    @abstractmethod
+    def steady_state(self, u0: np.ndarray) -> np.ndarray:
+        """State the plant settles at under the constant input ``u0`` ((p,) → (n,))."""
+
+    @abstractmethod
+    def linearization(self, u0: np.ndarray | None = None) -> LinearModel:
+        """Continuous (or, for discrete plants, discrete) linear model around ``u0``."""
+
+    @abstractmethod
+    def defaults(self) -> dict[str, Any]:
+        """Default request fields: ``scenario``, ``probe``, ``session``, ``lqr``.
+
+        ``scenario`` holds every scenario field; ``probe`` the probe fields
+        (``u0``, ``delta_u``, ``settle_time``, ``spacing``); ``session`` the
+        weights, ``eta`` and ``max_episodes``; ``lqr`` the reference LQR
+        controller spec (``K``, or ``Q`` and ``R``).
+        """
+
+    def probe_initial_state(self, u0: np.ndarray) -> np.ndarray:
+        """State a probe experiment starts from (rest for linear plants, as in the paper)."""
+        return np.zeros(self.n_states)
+
+    def discrete_model(self, u0: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
+        """(Φ, Γ) of the (linearised) plant at its sample time."""
+        lin = self.linearization(u0)
+        if lin.dt:
+            return lin.A, lin.B
+        return zoh(lin, self.dt)
+
+    def exact_jacobian(self, u0: np.ndarray | None = None) -> np.ndarray:
+        """One-step Jacobian ∂y(t+dt)/∂u(t) = C·Γ of the (linearised) model, (q, p)."""
+        _, gamma = self.discrete_model(u0)
+        return np.asarray(self.linearization(u0).C @ gamma, dtype=float)
+
+    def summary(self) -> dict[str, Any]:
+        """The ``GET /api/plants`` entry."""
+        return {
+            "id": self.id,
+            "name": self.name,
+            "inputs": [s.to_dict() for s in self.inputs],
+            "outputs": [s.to_dict() for s in self.outputs],
+            "states": [s.to_dict() for s in self.states],
+            "n_states": self.n_states,
+            "dt": self.dt,
+            "linear": self.linear,
+        }
+
+
+def as_matrix(value: Any, name: str, shape: tuple[int | None, int | None]) -> np.ndarray:
+    """Convert ``value`` to a finite 2-D float array of the given shape (None = any)."""
+    try:
+        arr = np.array(value, dtype=float)
+    except (TypeError, ValueError):
+        raise DimensionError(f"{name} must be a matrix of numbers (a list of rows)", (name,)) from None
+    if arr.ndim == 1 and shape[0] == 1:
+        arr = arr.reshape(1, -1)
+    if arr.ndim != 2:
+        raise DimensionError(f"{name} must be a matrix (a list of rows)", (name,))
+    rows, cols = shape
+    if (rows is not None and arr.shape[0] != rows) or (cols is not None and arr.shape[1] != cols):
+        want = f"{rows if rows is not None else 'any'}×{cols if cols is not None else 'any'}"
+        raise DimensionError(
+            f"{name} must be {want}, got {arr.shape[0]}×{arr.shape[1]}", (name,)
+        )
+    if not np.isfinite(arr).all():
+        raise ParameterError(f"{name} must contain only finite numbers", (name,))
+    return arr
+
+
+def as_vector(value: Any, name: str, length: int, what: str = "") -> np.ndarray:
+    """Convert ``value`` (a list, or a scalar broadcast) to a finite (length,) float array."""
+    try:
+        arr = np.array(value, dtype=float)
+    except (TypeError, ValueError):
+        raise DimensionError(f"{name} must be a list of numbers", (name,)) from None
+    if arr.ndim == 0:
+        arr = np.full(length, float(arr))
+    if arr.ndim != 1 or arr.shape[0] != length:
+        got = arr.shape[0] if arr.ndim == 1 else f"an array of shape {arr.shape}"
+        per = f" ({what})" if what else ""
+        raise DimensionError(f"{name} must have {length} entries{per}, got {got}", (name,))
+    if not np.isfinite(arr).all():
+        raise ParameterError(f"{name} must contain only finite numbers", (name,))
+    return arr

@@ -1,0 +1,75 @@
+"""The plant catalog: ids users can name, and resolution of any plant spec to a Plant."""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from functools import lru_cache
+from typing import Any
+
+from pidlab.core.errors import ParameterError, UnknownPlantError
+from pidlab.core.plants.base import Plant
+from pidlab.core.plants.catamaran import Catamaran
+from pidlab.core.plants.quadruple_tank import QuadrupleTank
+from pidlab.core.plants.state_space import StateSpacePlant
+
+_FACTORIES: dict[str, Callable[[dict[str, Any]], Plant]] = {
+    "catamaran": lambda params: Catamaran(),
+    "quadruple-tank": lambda params: QuadrupleTank(params),
+}
+
+
+def plant_ids() -> list[str]:
+    return list(_FACTORIES)
+
+
+@lru_cache(maxsize=16)
+def _cached(plant_id: str, params_key: tuple[tuple[str, Any], ...]) -> Plant:
+    return _FACTORIES[plant_id](dict(params_key))
+
+
+def get_plant(plant_id: str, params: dict[str, Any] | None = None) -> Plant:
+    """A catalog plant by id (cached: plants are immutable)."""
+    if plant_id not in _FACTORIES:
+        raise UnknownPlantError(
+            f"unknown plant {plant_id!r}; choose one of {', '.join(_FACTORIES)} "
+            "or give a custom state-space model",
+            (),
+        )
+    params = params or {}
+    if plant_id == "catamaran" and params:
+        raise ParameterError("the catamaran has no parameters", ("params",))
+    try:
+        key = tuple(sorted(params.items()))
+        hash(key)
+    except TypeError:
+        return _FACTORIES[plant_id](params)
+    return _cached(plant_id, key)
+
+
+def resolve(spec: Any) -> Plant:
+    """Turn a request's ``plant`` (id, ``{"id", "params"}`` or state-space) into a Plant.
+
+    Errors are located relative to the plant field.
+    """
+    if isinstance(spec, str):
+        return get_plant(spec)
+    if not isinstance(spec, dict):
+        raise ParameterError("plant must be a catalog id or an object", ())
+    if spec.get("type") == "state-space":
+        return StateSpacePlant(spec)
+    if "id" in spec:
+        params = spec.get("params") or {}
+        if not isinstance(params, dict):
+            raise ParameterError("params must be an object", ("params",))
+        plant_id = spec["id"]
+        if not isinstance(plant_id, str):
+            raise ParameterError("id must be a string", ("id",))
+        try:
+            return get_plant(plant_id, params)
+        except UnknownPlantError as err:
+            raise err.at("id") from None
+    raise ParameterError(
+        "plant must be a catalog id, {\"id\": ..., \"params\": {...}}, or "
+        "{\"type\": \"state-space\", \"A\", \"B\", \"C\", \"dt\", ...}",
+        (),
+    )
