@@ -1,0 +1,29 @@
+#!/usr/bin/env bash
+# Install everything the tests need and run the whole suite: lint, types, unit, API,
+# browser (Chromium) and container (podman) tests. Extra args go to pytest.
+source "$(dirname "$0")/_setup.sh"
+
+# System packages: Debian's Chromium for the browser tests, podman/runc/debootstrap for
+# the image test (shared/CONTAINERS.md). Installed only when missing.
+need=()
+command -v chromium >/dev/null 2>&1 || need+=(chromium)
+command -v podman >/dev/null 2>&1 || need+=(podman)
+command -v runc >/dev/null 2>&1 || need+=(runc)
+command -v debootstrap >/dev/null 2>&1 || need+=(debootstrap)
+if [ ${#need[@]} -gt 0 ]; then
+  echo "==> installing system packages: ${need[*]}"
+  SUDO=""; [ "$(id -u)" -ne 0 ] && SUDO="sudo"
+  $SUDO apt-get update -qq
+  DEBIAN_FRONTEND=noninteractive $SUDO apt-get install -y -qq --no-install-recommends \
+    "${need[@]}" ca-certificates fonts-liberation >/dev/null
+fi
+
+install_pidlab "[test]"
+cd "$ROOT"
+echo "==> ruff"
+"$VENV/bin/ruff" check backend tests bench
+echo "==> mypy"
+"$VENV/bin/mypy"
+echo "==> pytest"
+mkdir -p artifacts
+exec "$VENV/bin/python" -m pytest "$@"
