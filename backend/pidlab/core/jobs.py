@@ -291,3 +291,17 @@ def session_document(
 ) -> dict[str, Any]:
     """The ``GET /api/sessions/{id}`` document (also what ``pidlab run`` prints for a session)."""
     return {"id": session_id, "status": status, "reason": reason, "episodes": episodes, **summary}
+
+
+def warmup() -> None:
+    """Load (or compile, on first use) the engine for every plant kind, so no user waits.
+
+    The kernel is cached on disk by numba; a server calls this at start-up in a thread
+    and the container image calls it at build time.
+    """
+    for plant in ("catamaran", "quadruple-tank"):
+        run = prepare_session({"plant": plant, "max_episodes": 1,
+                               "scenario": {"duration": 30.0 if plant != "catamaran" else 1.0,
+                                            "control_start": 0.0}})
+        for _ in run:
+            pass
