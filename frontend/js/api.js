@@ -1,0 +1,162 @@
+/** REST and WebSocket client for the pidlab API: the only module that talks to the server. */
+
+const BASE = "/api";
+
+/** An API answer that was not 2xx, with its field errors (if any) in plain words. */
+export class ApiError extends Error {
+  constructor(status, body, retryAfter = null) {
+    super(describe(status, body, retryAfter));
+    this.name = "ApiError";
+    this.status = status;
+    this.body = body;
+    this.retryAfter = retryAfter;
+  }
+
+  /** Field errors as `[{loc: ["scenario", "duration"], msg}]`, the leading "body" dropped. */
+  get fieldErrors() {
+    const detail = this.body && this.body.detail;
+    if (!Array.isArray(detail)) return [];
+    return detail.map((d) => {
+      const loc = Array.isArray(d.loc) ? d.loc.slice() : [];
+      if (loc[0] === "body" || loc[0] === "query" || loc[0] === "path") loc.shift();
+      return { loc, msg: cleanMsg(String(d.msg ?? "invalid value")) };
+    });
+  }
+}
+
+function cleanMsg(msg) {
+  // pydantic prefixes custom errors with "Value error, "; students need only the sentence.
+  return msg.replace(/^Value error, /, "");
+}
+
+function describe(status, body, retryAfter) {
+  const detail = body && body.detail;
+  if (typeof detail === "string") return detail;
+  if (Array.isArray(detail) && detail.length) {
+    return detail.map((d) => cleanMsg(String(d.msg ?? ""))).join(" ");
+  }
+  if (status === 401) return "This server needs an access code.";
+  if (status === 403) return "Only the owner of this session (or an instructor) may do that.";
+  if (status === 404) return "Not found: it may have been deleted.";
+  if (status === 429) {
+    return `Too many requests; try again${retryAfter ? ` in ${retryAfter} s` : " shortly"}.`;
+  }
+  if (status === 0) return "The pidlab server cannot be reached. Is `pidlab serve` running?";
+  return `The server answered ${status}.`;
+}
+
+async function request(method, path, { body, query, signal } = {}) {
+  let url = BASE + path;
+  if (query) {
+    const qs = new URLSearchParams();
+    for (const [k, v] of Object.entries(query)) if (v !== undefined && v !== null) qs.set(k, String(v));
+    const s = qs.toString();
+    if (s) url += "?" + s;
+  }
+  const init = { method, credentials: "same-origin", signal, headers: { Accept: "application/json" } };
+  if (body !== undefined) {
+    init.headers["Content-Type"] = "application/json";
+    init.body = JSON.stringify(body);
+  }
+  let res;
+  try {
+    res = await fetch(url, init);
+  } catch (err) {
+    if (err && err.name === "AbortError") throw err;
+    throw new ApiError(0, null);
+  }
+  if (res.status === 204) return null;
+  const text = await res.text();
+  let data = null;
+  if (text) {
+    try {
+      data = JSON.parse(text);
+    } catch {
+      data = null; // not JSON (a proxy's or static server's error page): describe by status
+    }
+  }
+  if (!res.ok) {
+    const ra = res.headers.get("Retry-After");
+    const err = new ApiError(res.status, data, ra);
+    if (res.status === 401 && path !== "/access") window.dispatchEvent(new CustomEvent("pidlab:unauthorized"));
+    throw err;
+  }
+  return data;
+}
+
+export const api = {
+  health: () => request("GET", "/health"),
+  me: () => request("GET", "/me"),
+  setName: (name) => request("PUT", "/me", { body: { name } }),
+  access: (code, role) => request("POST", "/access", { body: role ? { code, role } : { code } }),
+
+  plants: () => request("GET", "/plants"),
+  plant: (id) => request("GET", `/plants/${encodeURIComponent(id)}`),
+  /** Describe any plant spec (catalog id with params, or a custom state-space model). */
+  describePlant: (plant) => request("POST", "/plants/describe", { body: { plant } }),
+
+  probe: (body) => request("POST", "/probes", { body }),
+  simulate: (body, signal) => request("POST", "/simulations", { body, signal }),
+  convergence: (body, signal) => request("POST", "/convergence", { body, signal }),
+
+  createSession: (body) => request("POST", "/sessions", { body }),
+  session: (id) => request("GET", `/sessions/${encodeURIComponent(id)}`),
+  stopSession: (id) => request("POST", `/sessions/${encodeURIComponent(id)}/stop`),
+  sessions: (all = false) => request("GET", "/sessions", { query: all ? { all: 1 } : undefined }),
+  deleteSession: (id) => request("DELETE", `/sessions/${encodeURIComponent(id)}`),
+  exportUrl: (id, format, what) => {
+    const qs = new URLSearchParams({ format });
+    if (what) qs.set("what", what);
+    return `${BASE}/sessions/${encodeURIComponent(id)}/export?${qs}`;
+  },
+};
+
+/**
+ * Open the episode stream of a session.
+ *
+ * Calls `onFrame(frame)` for every episode frame, `onEnd(frame)` once for the end frame, and
+ * `onClose({code, ended})` when the socket closes (also after an end). Returns `{close()}`;
+ * closing is idempotent and stops all callbacks.
+ */
+export function openStream(id, { onFrame, onEnd, onClose }) {
+  const proto = location.protocol === "https:" ? "wss:" : "ws:";
+  const ws = new WebSocket(`${proto}//${location.host}${BASE}/sessions/${encodeURIComponent(id)}/stream`);
+  let closed = false;
+  let ended = false;
+  ws.addEventListener("message", (ev) => {
+    if (closed) return;
+    let frame;
+    try {
+      frame = JSON.parse(ev.data);
+    } catch {
+      return;
+    }
+    if (frame.type === "episode") onFrame && onFrame(frame);
+    else if (frame.type === "end") {
+      ended = true;
+      onEnd && onEnd(frame);
+    }
+  });
+  ws.addEventListener("close", (ev) => {
+    if (closed) return;
+    closed = true;
+    if (ev.code === 4401) window.dispatchEvent(new CustomEvent("pidlab:unauthorized"));
+    onClose && onClose({ code: ev.code, ended });
+  });
+  // An error is always followed by a close event, which is where we react.
+  ws.addEventListener("error", () => {});
+  return {
+    close() {
+      if (closed) return;
+      closed = true;
+      try {
+        ws.close(1000);
+      } catch {
+        /* already closing */
+      }
+    },
+    get open() {
+      return !closed;
+    },
+  };
+}

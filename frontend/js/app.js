@@ -1,0 +1,150 @@
+/** Wiring: theme, tabs, access gate, then the Lab, History and Instructor views. */
+
+import { api } from "./api.js";
+import { $, $$ } from "./dom.js";
+import { retheme } from "./plots.js";
+import { store } from "./store.js";
+import { ensureAccess, initIdentity } from "./views/access.js";
+import { initPlant, loadPlant, selectSpec } from "./views/plant.js";
+import { initScenario, fillScenario } from "./views/scenario.js";
+import { initProbe, setJacobian } from "./views/probe.js";
+import { initLearning, fillLearning } from "./views/learning.js";
+import { initSession, startLearning, stopLearning, openDocument, reset } from "./views/session.js";
+import { initHistory, refreshHistory } from "./views/history.js";
+import { initInstructor, showInstructor } from "./views/instructor.js";
+
+/* ------------------------------------------------------------------ theme */
+
+function initTheme() {
+  const btn = $("[data-theme-toggle]");
+  const apply = (theme, remember) => {
+    document.documentElement.dataset.theme = theme;
+    btn.setAttribute("aria-checked", String(theme === "dark"));
+    btn.title = theme === "dark" ? "Switch to the light theme" : "Switch to the dark theme";
+    if (remember) {
+      try {
+        localStorage.setItem("pidlab.theme", theme);
+      } catch {
+        /* storage blocked: the choice lasts for this page only */
+      }
+    }
+    retheme();
+  };
+  apply(document.documentElement.dataset.theme === "dark" ? "dark" : "light", false);
+  btn.addEventListener("click", () => apply(document.documentElement.dataset.theme === "dark" ? "light" : "dark", true));
+  // Follow the system while the user has not chosen.
+  const mq = window.matchMedia("(prefers-color-scheme: dark)");
+  mq.addEventListener("change", (e) => {
+    let chosen = null;
+    try {
+      chosen = localStorage.getItem("pidlab.theme");
+    } catch {
+      /* ignore */
+    }
+    if (!chosen) apply(e.matches ? "dark" : "light", false);
+  });
+}
+
+/* ------------------------------------------------------------------ tabs */
+
+const onShow = {
+  history: () => refreshHistory(),
+  instructor: () => showInstructor(),
+};
+
+function selectTab(name, focus = false) {
+  for (const tab of $$('[role="tab"]')) {
+    const on = tab.dataset.tab === name;
+    tab.setAttribute("aria-selected", String(on));
+    tab.tabIndex = on ? 0 : -1;
+    if (on && focus) tab.focus();
+  }
+  for (const view of $$("[data-view]")) view.hidden = view.dataset.view !== name;
+  if (onShow[name]) onShow[name]();
+  // Plots drawn while hidden have the wrong size; let Plotly re-measure.
+  if (name === "lab") window.dispatchEvent(new Event("resize"));
+}
+
+function initTabs() {
+  const tabs = $$('[role="tab"]');
+  for (const tab of tabs) {
+    tab.addEventListener("click", () => selectTab(tab.dataset.tab));
+    tab.addEventListener("keydown", (ev) => {
+      const i = tabs.indexOf(tab);
+      let j = null;
+      if (ev.key === "ArrowRight") j = (i + 1) % tabs.length;
+      else if (ev.key === "ArrowLeft") j = (i - 1 + tabs.length) % tabs.length;
+      else if (ev.key === "Home") j = 0;
+      else if (ev.key === "End") j = tabs.length - 1;
+      if (j !== null) {
+        ev.preventDefault();
+        selectTab(tabs[j].dataset.tab, true);
+      }
+    });
+  }
+}
+
+/* ------------------------------------------------------------------ banner */
+
+function banner(msg) {
+  const el = $("[data-banner]");
+  el.textContent = msg || "";
+  el.hidden = !msg;
+}
+
+/* ------------------------------------------------------------------ reopen */
+
+/** Reopen a saved session in the Lab: its plant, its setup, its curves and result. */
+async function openSession(id) {
+  let doc;
+  try {
+    doc = await api.session(id);
+  } catch (err) {
+    banner(`Could not open the session: ${err.message}`);
+    return;
+  }
+  banner("");
+  selectTab("lab");
+  const req = doc.request || {};
+  const spec = doc.plant || req.plant;
+  reset();
+  await selectSpec(spec);
+  if (req.scenario) fillScenario(req.scenario);
+  if (Array.isArray(doc.jacobian || req.jacobian)) setJacobian(doc.jacobian || req.jacobian, "from the saved session");
+  fillLearning(req);
+  openDocument(doc);
+}
+
+/* ------------------------------------------------------------------ start */
+
+async function main() {
+  initTheme();
+  initTabs();
+  if (!window.Plotly) banner("Plotly did not load from /vendor/plotly.min.js; plots are unavailable.");
+  try {
+    await ensureAccess();
+  } catch (err) {
+    banner(err.message);
+    return;
+  }
+  initIdentity();
+  initScenario();
+  initProbe();
+  initLearning({ onStart: startLearning, onStop: stopLearning });
+  initSession({ onFinished: () => {} });
+  initHistory({ open: openSession });
+  initInstructor({ open: openSession });
+  try {
+    await initPlant();
+    const first = $("[data-plant-select]").value;
+    await loadPlant(first);
+  } catch (err) {
+    banner(`Could not load the plants: ${err.message}`);
+  }
+  document.documentElement.dataset.ready = "true";
+}
+
+main();
+
+// For debugging in the console and for browser tests (no behaviour depends on it).
+window.pidlab = { store };

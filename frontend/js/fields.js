@@ -1,0 +1,170 @@
+/** Form fields: per-channel vector inputs, reading numbers, and field errors shown next to fields. */
+
+import { $$, h, uid, fmtInput } from "./dom.js";
+
+/**
+ * Build a fieldset with one number input per channel.
+ *
+ * @param {HTMLElement} host   container; its content is replaced
+ * @param {object} o
+ * @param {string} o.legend    visible group title
+ * @param {string} o.prefix    label prefix for each entry, e.g. "W_P"
+ * @param {string} o.loc       location in the request body, e.g. "weights.W_P" (entry i: "weights.W_P.i")
+ * @param {Array<{name, unit}>} o.channels
+ * @param {(ch) => string} [o.unit]  unit shown for a channel's entry ("" for none)
+ * @param {Array<number>} [o.values]
+ * @param {string} [o.step]
+ * @param {string} [o.hint]
+ */
+export function vectorField(host, o) {
+  const inputs = o.channels.map((ch, i) => {
+    const id = uid("v");
+    const unit = o.unit ? o.unit(ch) : "";
+    const input = h("input", {
+      id,
+      type: "number",
+      step: o.step || "any",
+      value: o.values && o.values[i] !== undefined && o.values[i] !== null ? fmtInput(o.values[i]) : "",
+      dataset: { loc: `${o.loc}.${i}` },
+    });
+    if (o.min !== undefined) input.min = String(o.min);
+    const label = h("label", { htmlFor: id }, `${o.prefix} ${ch.name}`, unit ? h("span", { class: "unit" }, ` [${unit}]`) : null);
+    return { input, wrap: h("div", { class: "field" }, label, input) };
+  });
+  const fs = h(
+    "fieldset",
+    { class: "vector", dataset: { loc: o.loc } },
+    h("legend", {}, o.legend),
+    o.hint ? h("p", { class: "hint" }, o.hint) : null,
+    h("div", { class: "vector-inputs" }, inputs.map((x) => x.wrap)),
+  );
+  host.replaceChildren(fs);
+  return {
+    el: fs,
+    inputs: inputs.map((x) => x.input),
+    set(values) {
+      inputs.forEach((x, i) => {
+        x.input.value = values && values[i] !== undefined && values[i] !== null ? fmtInput(values[i]) : "";
+      });
+    },
+    /** The vector, or undefined when every entry is blank; pushes problems into `errors`. */
+    read(errors) {
+      const raw = inputs.map((x) => x.input);
+      if (raw.every((el) => el.value.trim() === "" && !el.validity.badInput)) return undefined;
+      const out = [];
+      for (const el of raw) out.push(readNumber(el, errors, { required: true }));
+      return out;
+    },
+  };
+}
+
+/**
+ * Read a number input. Blank gives `undefined` (the server then uses the plant default) unless
+ * `required`. Problems are pushed into `errors` as `{el, msg}`.
+ */
+export function readNumber(el, errors, { required = false, integer = false } = {}) {
+  const text = el.value.trim();
+  if (el.validity && el.validity.badInput) {
+    errors.push({ el, msg: "Enter a number." });
+    return undefined;
+  }
+  if (text === "") {
+    if (required) errors.push({ el, msg: "Enter a number here." });
+    return undefined;
+  }
+  const x = Number(text);
+  if (!Number.isFinite(x)) {
+    errors.push({ el, msg: "Enter a finite number." });
+    return undefined;
+  }
+  if (integer && !Number.isInteger(x)) {
+    errors.push({ el, msg: "Enter a whole number." });
+    return undefined;
+  }
+  return x;
+}
+
+/** Remove every field error inside `roots`. */
+export function clearErrors(...roots) {
+  for (const root of roots) {
+    if (!root) continue;
+    for (const msg of $$("[data-error-for]", root)) msg.remove();
+    for (const el of $$('[aria-invalid="true"]', root)) {
+      el.removeAttribute("aria-invalid");
+      const ids = (el.getAttribute("aria-describedby") || "").split(/\s+/).filter((s) => s && !s.startsWith("err-"));
+      if (ids.length) el.setAttribute("aria-describedby", ids.join(" "));
+      else el.removeAttribute("aria-describedby");
+    }
+  }
+}
+
+const CONTROL = "input, select, textarea";
+
+/** Show `msg` next to `target` (a control, or a group containing controls). */
+export function showFieldError(target, msg) {
+  const id = uid("err");
+  const controls = target.matches(CONTROL) ? [target] : $$(CONTROL, target);
+  const note = h("p", { class: "field-error", id, dataset: { errorFor: target.dataset.loc || "" } }, msg);
+  if (target.matches(CONTROL)) {
+    const field = target.closest(".field") || target.parentElement;
+    field.append(note);
+  } else {
+    target.append(note);
+  }
+  for (const c of controls) {
+    c.setAttribute("aria-invalid", "true");
+    const ids = (c.getAttribute("aria-describedby") || "").split(/\s+/).filter(Boolean);
+    ids.push(id);
+    c.setAttribute("aria-describedby", ids.join(" "));
+  }
+  // A message inside a closed <details> would be invisible: open it.
+  for (let d = target.closest("details"); d; d = d.parentElement && d.parentElement.closest("details")) d.open = true;
+  // Hidden groups (e.g. the custom-plant form) are revealed by their owner; nothing to do here.
+  return note;
+}
+
+/** Find the element for a body location within `scopes`: the longest matching prefix wins. */
+export function findField(loc, scopes) {
+  const parts = loc.map(String);
+  for (let k = parts.length; k > 0; k--) {
+    const key = parts.slice(0, k).join(".");
+    for (const scope of scopes) {
+      if (!scope) continue;
+      const hit = Array.from(scope.querySelectorAll("[data-loc]")).find(
+        (el) => el.dataset.loc === key && !el.closest("[hidden]"),
+      );
+      if (hit) return hit;
+    }
+  }
+  return null;
+}
+
+/**
+ * Show API field errors (`[{loc, msg}]`) next to their fields. Returns the messages that matched
+ * no field, as sentences naming the location, for a general message.
+ */
+export function showApiErrors(fieldErrors, scopes) {
+  const unmatched = [];
+  let first = null;
+  for (const { loc, msg } of fieldErrors) {
+    const target = loc.length ? findField(loc, scopes) : null;
+    if (target) {
+      showFieldError(target, msg);
+      first = first || target;
+    } else {
+      unmatched.push(loc.length ? `${loc.join(" › ")}: ${msg}` : msg);
+    }
+  }
+  if (first) {
+    const focusable = first.matches(CONTROL) ? first : first.querySelector(CONTROL);
+    if (focusable) focusable.focus({ preventScroll: false });
+  }
+  return unmatched;
+}
+
+/** Show client-side problems (`[{el, msg}]`) next to their fields; true when there were any. */
+export function showLocalErrors(errors) {
+  for (const { el, msg } of errors) showFieldError(el, msg);
+  if (errors.length) errors[0].el.focus();
+  return errors.length > 0;
+}

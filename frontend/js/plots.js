@@ -1,0 +1,298 @@
+/** Plotly wrappers: figure builders (cost, channels, gains, probe) and a registry that re-themes and purges. */
+
+import { channelLabel } from "./dom.js";
+
+const P = () => window.Plotly;
+
+export const PID_COLOR = "#2f7de1";
+export const BASE_COLOR = "#e07b39";
+const PALETTE = [
+  "#2f7de1", "#e07b39", "#2ca58d", "#c74b7a", "#8e6bd6", "#b8a000",
+  "#3fa9d6", "#d6553f", "#5c8a3a", "#a05ab5", "#6a7f99", "#d19a2e",
+];
+export const color = (i) => PALETTE[i % PALETTE.length];
+
+function theme() {
+  const cs = getComputedStyle(document.documentElement);
+  const v = (name, fallback) => (cs.getPropertyValue(name) || "").trim() || fallback;
+  return {
+    bg: v("--plot-bg", "#ffffff"),
+    fg: v("--plot-fg", "#1f2630"),
+    grid: v("--plot-grid", "#e5e8ee"),
+    zero: v("--plot-zero", "#c3c9d3"),
+    muted: v("--muted", "#6b7380"),
+    font: v("--font-sans", "system-ui, sans-serif"),
+  };
+}
+
+function axis(t, extra = {}) {
+  return {
+    gridcolor: t.grid,
+    zerolinecolor: t.zero,
+    linecolor: t.grid,
+    tickfont: { size: 10 },
+    automargin: true,
+    ...extra,
+    title: extra.title ? { text: extra.title, font: { size: 11 }, standoff: 6 } : undefined,
+  };
+}
+
+function baseLayout(t, extra = {}) {
+  return {
+    paper_bgcolor: t.bg,
+    plot_bgcolor: t.bg,
+    font: { family: t.font, color: t.fg, size: 11 },
+    margin: { l: 56, r: 12, t: 8, b: 36 },
+    legend: { orientation: "h", x: 0, y: 1.02, yanchor: "bottom", font: { size: 10 }, bgcolor: "rgba(0,0,0,0)" },
+    hovermode: "x unified",
+    hoverlabel: { font: { size: 11 } },
+    autosize: true,
+    ...extra,
+  };
+}
+
+function emptyNote(t, text) {
+  return [{
+    text, xref: "paper", yref: "paper", x: 0.5, y: 0.5, showarrow: false,
+    font: { color: t.muted, size: 12 },
+  }];
+}
+
+/** A plot with nothing to show yet: no axes, one line of text. */
+function emptyFigure(t, text) {
+  return {
+    data: [],
+    layout: baseLayout(t, {
+      xaxis: { visible: false }, yaxis: { visible: false }, showlegend: false,
+      annotations: emptyNote(t, text),
+    }),
+  };
+}
+
+const CONFIG = {
+  responsive: true,
+  displaylogo: false,
+  modeBarButtonsToRemove: ["select2d", "lasso2d", "toggleSpikelines"],
+};
+
+/** Each plot element keeps the function that builds its figure, so a theme change can rebuild it. */
+const live = new Map();
+
+/** Draw (or redraw, diffing with Plotly.react) `build(theme) -> {data, layout}` into `el`. */
+export function show(el, build) {
+  if (!P()) return;
+  live.set(el, build);
+  const { data, layout } = build(theme());
+  P().react(el, data, layout, { ...CONFIG, toImageButtonOptions: { filename: el.dataset.plot || "plot", scale: 2 } });
+}
+
+/** Free a plot's Plotly state and listeners (call before dropping or reusing its element). */
+export function purge(el) {
+  live.delete(el);
+  if (P() && el) P().purge(el);
+}
+
+/** Rebuild every plot on the page with the current theme colours. */
+export function retheme() {
+  for (const [el, build] of live) {
+    if (!el.isConnected) {
+      purge(el);
+      continue;
+    }
+    show(el, build);
+  }
+}
+
+/** Number of plots currently alive (for tests and leak checks). */
+export const livePlots = () => live.size;
+
+export function downloadPng(el, filename) {
+  if (!P() || !live.has(el)) return;
+  const rect = el.getBoundingClientRect();
+  P().downloadImage(el, {
+    format: "png",
+    filename,
+    width: Math.max(600, Math.round(rect.width)),
+    height: Math.max(300, Math.round(rect.height)),
+    scale: 2,
+  });
+}
+
+/* ------------------------------------------------------------------ figures */
+
+/** Episode cost (log y). `series`: [{name, x, y, color?, dash?}]. */
+export function costFigure(series, { empty = "No episodes yet" } = {}) {
+  return (t) => {
+    if (!series.some((s) => s.x.length)) return emptyFigure(t, empty);
+    const positive = series.flatMap((s) => s.y).filter((v) => v > 0);
+    const decades = positive.length ? Math.log10(Math.max(...positive) / Math.min(...positive)) : 0;
+    const data = series.map((s, i) => ({
+      type: "scatter",
+      mode: s.x.length > 60 ? "lines" : "lines+markers",
+      name: s.name,
+      x: s.x,
+      y: s.y,
+      line: { color: s.color || color(i), width: 2, dash: s.dash || "solid" },
+      marker: { size: 4 },
+      hovertemplate: "%{y:.4g}<extra>" + s.name + "</extra>",
+    }));
+    return {
+      data,
+      layout: baseLayout(t, {
+        showlegend: series.length > 1,
+        hovermode: "closest",
+        xaxis: axis(t, { title: "episode", rangemode: "tozero" }),
+        yaxis: axis(t, { title: "episode cost (weighted, a.u.)", type: "log", exponentformat: "power", dtick: decades < 1.5 ? "D2" : undefined }),
+      }),
+    };
+  };
+}
+
+/** Stack `n` subplots vertically; returns layout axis entries and each row's y-axis id. */
+function rows(t, n, titles, xTitle) {
+  const gap = n > 1 ? Math.min(0.08, 0.3 / n) : 0;
+  const h = (1 - gap * (n - 1)) / n;
+  const layout = {};
+  const ids = [];
+  for (let k = 0; k < n; k++) {
+    const top = 1 - k * (h + gap);
+    const key = k === 0 ? "yaxis" : `yaxis${k + 1}`;
+    layout[key] = axis(t, { title: titles[k], domain: [Math.max(0, top - h), top], anchor: "x" });
+    ids.push(k === 0 ? "y" : `y${k + 1}`);
+  }
+  layout.xaxis = axis(t, { title: xTitle, anchor: ids[n - 1] });
+  return { layout, ids };
+}
+
+/** Column `j` of per-time rows `M[k][j]` (the API's trajectory layout). */
+export function column(M, j) {
+  if (!M) return [];
+  const out = new Array(M.length);
+  for (let k = 0; k < M.length; k++) out[k] = Array.isArray(M[k]) ? M[k][j] : M[k];
+  return out;
+}
+
+/**
+ * One subplot per channel, with several series overlaid.
+ * `series`: [{name, t, rows (per-time vectors), color, dash, shape}].
+ */
+export function channelsFigure(channels, series, { empty = "No trajectory yet", shapes = [] } = {}) {
+  return (t) => {
+    if (!series.some((s) => s.t && s.t.length)) return emptyFigure(t, empty);
+    const n = Math.max(1, channels.length);
+    const { layout, ids } = rows(t, n, channels.map(channelLabel), "t [s]");
+    const data = [];
+    series.forEach((s, si) => {
+      channels.forEach((ch, j) => {
+        data.push({
+          type: "scatter",
+          mode: "lines",
+          name: s.name,
+          legendgroup: s.name,
+          showlegend: j === 0,
+          x: s.t,
+          y: column(s.rows, j),
+          xaxis: "x",
+          yaxis: ids[j],
+          line: { color: s.color || color(si), width: s.width || 1.6, dash: s.dash || "solid", shape: s.shape || "linear" },
+          hovertemplate: `%{y:.4g} ${ch.unit || ""}<extra>${s.name} · ${ch.name}</extra>`,
+        });
+      });
+    });
+    return {
+      data,
+      layout: baseLayout(t, { ...layout, showlegend: series.length > 0, shapes }),
+    };
+  };
+}
+
+function gainUnit(kind, input, output) {
+  const u = input.unit || "";
+  const y = output.unit || "";
+  if (!u && !y) return kind === "Ki" ? "1/s" : kind === "Kd" ? "s" : "";
+  const over = (a, b) => (b ? `${a || "1"}/${b}` : a);
+  if (kind === "Kp") return over(u, y);
+  if (kind === "Ki") return over(u, y ? `(${y}·s)` : "s");
+  return over(u ? `${u}·s` : "s", y);
+}
+
+/** One trace per gain entry (Kp[i][j], Ki, Kd) over episodes, in three stacked subplots. */
+export function gainsFigure(episodes, inputs, outputs) {
+  return (t) => {
+    if (!episodes.length) return emptyFigure(t, "No episodes yet");
+    const kinds = [["Kp", "K_P"], ["Ki", "K_I"], ["Kd", "K_D"]];
+    const { layout, ids } = rows(t, 3, kinds.map(([, label]) => label), "episode");
+    const x = episodes.map((e) => e.index);
+    const data = [];
+    let c = 0;
+    kinds.forEach(([kind], r) => {
+      inputs.forEach((inp, i) => {
+        outputs.forEach((out, j) => {
+          const unit = gainUnit(kind, inp, out);
+          const name = `${kind}[${i + 1},${j + 1}] ${inp.name}←${out.name}`;
+          data.push({
+            type: "scatter",
+            mode: "lines",
+            name,
+            x,
+            y: episodes.map((e) => (e.gains && e.gains[kind] && e.gains[kind][i] ? e.gains[kind][i][j] : 0)),
+            xaxis: "x",
+            yaxis: ids[r],
+            line: { color: color(c++), width: 1.5 },
+            hovertemplate: `%{y:.4g} ${unit}<extra>${name}</extra>`,
+          });
+        });
+      });
+    });
+    return {
+      data,
+      layout: baseLayout(t, {
+        ...layout,
+        showlegend: false,
+        hovermode: "closest",
+      }),
+    };
+  };
+}
+
+/** Probe trace: the pulsed inputs (one subplot per unit) above the outputs, pulse instants marked. */
+export function probeFigure(trace, inputs, outputs, pulseTimes = []) {
+  return (t) => {
+    if (!trace || !trace.t || !trace.t.length) return emptyFigure(t, "Run “Probe Jacobian” to see the experiment");
+    // Inputs that share a unit share a subplot; each output gets its own.
+    const groups = [];
+    inputs.forEach((ch, j) => {
+      let g = groups.find((x) => x.kind === "u" && x.unit === (ch.unit || ""));
+      if (!g) groups.push((g = { kind: "u", unit: ch.unit || "", items: [] }));
+      g.items.push(j);
+    });
+    outputs.forEach((ch, i) => groups.push({ kind: "y", unit: ch.unit || "", items: [i] }));
+    const titles = groups.map((g) => {
+      const chans = g.kind === "u" ? inputs : outputs;
+      const name = g.kind === "u" && g.items.length > 1 ? "inputs u" : chans[g.items[0]].name;
+      return g.unit ? `${name} [${g.unit}]` : name;
+    });
+    const { layout, ids } = rows(t, groups.length, titles, "t [s]");
+    const data = [];
+    groups.forEach((g, r) => {
+      const chans = g.kind === "u" ? inputs : outputs;
+      const M = g.kind === "u" ? trace.u : trace.y;
+      g.items.forEach((j, n) => {
+        data.push({
+          type: "scatter", mode: "lines", name: `${g.kind} ${chans[j].name}`, showlegend: g.kind === "u",
+          x: trace.t, y: column(M, j), xaxis: "x", yaxis: ids[r],
+          line: { color: g.kind === "u" ? color(n) : PID_COLOR, width: 1.6, shape: "hv" },
+          hovertemplate: `%{y:.5g} ${chans[j].unit || ""}<extra>${chans[j].name}</extra>`,
+        });
+      });
+    });
+    const shapes = pulseTimes.map((tj) => ({
+      type: "line", xref: "x", yref: "paper", x0: tj, x1: tj, y0: 0, y1: 1,
+      line: { width: 1, dash: "dot", color: t.muted },
+    }));
+    return {
+      data,
+      layout: baseLayout(t, { ...layout, shapes, showlegend: inputs.length > 1, hovermode: "closest" }),
+    };
+  };
+}

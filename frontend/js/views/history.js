@@ -1,0 +1,204 @@
+/** History tab: the caller's saved sessions; reopen, compare two, export, delete. */
+
+import { api } from "../api.js";
+import { $, $$, h, replace, fmt, fmtTime } from "../dom.js";
+import { show, purge, costFigure, downloadPng, color } from "../plots.js";
+import { store } from "../store.js";
+import { weightVector } from "../defaults.js";
+import { comparisonTable, gainsBlock, baselineName } from "./results.js";
+
+let onOpen = () => {};
+const errorLine = () => $('[data-action-error="history"]');
+
+export function initHistory({ open }) {
+  onOpen = open;
+  $("[data-history-refresh]").addEventListener("click", refreshHistory);
+  $("[data-compare]").addEventListener("click", compareSelected);
+  $("[data-compare-close]").addEventListener("click", closeCompare);
+  $('[data-png="compare"]').addEventListener("click", () => downloadPng($('[data-plot="compare"]'), "pidlab-compare"));
+}
+
+/** A plant spec in words. */
+export function plantName(spec) {
+  const plants = store.get("plants") || [];
+  const nameOf = (id) => (plants.find((p) => p.id === id) || {}).name || id;
+  if (!spec) return "—";
+  if (typeof spec === "string") return nameOf(spec);
+  if (spec.type === "state-space") return "custom state-space";
+  const op = spec.params && spec.params.operating_point;
+  return op ? `${nameOf(spec.id)} ${op.replace("-", "−")}` : nameOf(spec.id);
+}
+
+export function statusBadge(status) {
+  return h("span", { class: "badge", dataset: { word: status } }, status);
+}
+
+export async function refreshHistory() {
+  errorLine().textContent = "";
+  const host = $("[data-history-list]");
+  let items;
+  try {
+    items = await api.sessions();
+  } catch (err) {
+    errorLine().textContent = err.message;
+    return;
+  }
+  if (!items.length) {
+    replace(host, h("p", { class: "muted" }, "No saved sessions yet. Start learning in the Lab; every session is saved here."));
+    updateCompareButton();
+    return;
+  }
+  const rows = items.map((it) => {
+    const created = fmtTime(it.created_at);
+    const check = h("input", {
+      type: "checkbox",
+      value: it.id,
+      dataset: { compareId: it.id },
+      attrs: { "aria-label": `Compare session of ${created}` },
+      on: { change: updateCompareButton },
+    });
+    return h(
+      "tr",
+      { dataset: { sessionId: it.id } },
+      h("td", {}, check),
+      h("td", {}, created),
+      h("td", {}, plantName(it.plant)),
+      h("td", {}, statusBadge(it.status)),
+      h("td", { class: "num" }, it.n_episodes ?? "—"),
+      h("td", { class: "num" }, fmt(it.best_cost)),
+      h("td", { class: "reason small" }, it.reason || ""),
+      h(
+        "td",
+        { class: "row-actions" },
+        h("button", { type: "button", class: "btn tiny", on: { click: () => onOpen(it.id) }, attrs: { "aria-label": `Open session of ${created}` } }, "Open"),
+        h("a", { class: "btn tiny ghost", href: api.exportUrl(it.id, "json"), download: `pidlab-${it.id}.json` }, "JSON"),
+        h("a", { class: "btn tiny ghost", href: api.exportUrl(it.id, "csv"), download: `pidlab-${it.id}.csv` }, "CSV"),
+        h("button", { type: "button", class: "btn tiny danger-ghost", on: { click: (ev) => remove(it.id, ev.currentTarget) }, attrs: { "aria-label": `Delete session of ${created}` } }, "Delete"),
+      ),
+    );
+  });
+  replace(
+    host,
+    h(
+      "table",
+      { class: "list" },
+      h(
+        "thead",
+        {},
+        h(
+          "tr",
+          {},
+          ["Compare", "Created", "Plant", "Status", "Episodes", "Best cost", "Reason", "Actions"].map((t) =>
+            h("th", { attrs: { scope: "col" }, class: t === "Episodes" || t === "Best cost" ? "num" : "" }, t),
+          ),
+        ),
+      ),
+      h("tbody", {}, rows),
+    ),
+  );
+  updateCompareButton();
+}
+
+async function remove(id, btn) {
+  btn.disabled = true;
+  try {
+    await api.deleteSession(id);
+    const row = btn.closest("tr");
+    if (row) row.remove();
+    if (store.get("session") && store.get("session").id === id) store.set("session", null);
+    await refreshHistory();
+  } catch (err) {
+    errorLine().textContent = err.message;
+    btn.disabled = false;
+  }
+}
+
+function selected() {
+  return $$("[data-compare-id]:checked").map((el) => el.value);
+}
+
+function updateCompareButton() {
+  const n = selected().length;
+  const btn = $("[data-compare]");
+  btn.disabled = n !== 2;
+  btn.textContent = n === 2 ? "Compare selected" : `Compare selected (${n}/2)`;
+}
+
+async function compareSelected() {
+  const ids = selected();
+  if (ids.length !== 2) return;
+  errorLine().textContent = "";
+  let docs;
+  try {
+    docs = await Promise.all(ids.map((id) => api.session(id)));
+  } catch (err) {
+    errorLine().textContent = err.message;
+    return;
+  }
+  const panel = $("[data-compare-panel]");
+  panel.hidden = false;
+  const plotEl = $('[data-plot="compare"]');
+  purge(plotEl);
+  const names = docs.map((d, i) => `${"AB"[i]}: ${plantName(d.plant || (d.request || {}).plant)} · ${d.status}`);
+  show(
+    plotEl,
+    costFigure(
+      docs.map((d, i) => ({
+        name: names[i],
+        x: (d.episodes || []).map((e) => e.index),
+        y: (d.episodes || []).map((e) => e.cost),
+        color: color(i),
+        dash: i ? "dash" : "solid",
+      })),
+    ),
+  );
+  const body = $("[data-compare-body]");
+  const plantDocs = await Promise.all(docs.map((d) => describeFor(d)));
+  replace(
+    body,
+    docs.map((d, i) => summary(d, names[i], plantDocs[i])),
+  );
+  panel.scrollIntoView({ behavior: "smooth", block: "start" });
+}
+
+async function describeFor(doc) {
+  const spec = doc.plant || (doc.request || {}).plant;
+  try {
+    return typeof spec === "string" ? await api.plant(spec) : await api.describePlant(spec);
+  } catch {
+    return null;
+  }
+}
+
+function summary(doc, name, plant) {
+  const req = doc.request || {};
+  const w = req.weights || {};
+  const vec = (v) => {
+    const d = weightVector(v);
+    return d ? `(${d.map((x) => fmt(x)).join(", ")})` : "—";
+  };
+  const best = (doc.episodes || []).reduce((b, e) => (b === null || e.cost < b ? e.cost : b), null);
+  return h(
+    "article",
+    { class: "compare-col" },
+    h("h3", {}, name),
+    h(
+      "dl",
+      { class: "facts-list" },
+      h("dt", {}, "Status"), h("dd", {}, statusBadge(doc.status), " ", doc.reason || ""),
+      h("dt", {}, "Episodes"), h("dd", {}, String((doc.episodes || []).length)),
+      h("dt", {}, "Best cost"), h("dd", {}, fmt(best)),
+      h("dt", {}, "η"), h("dd", {}, fmt(req.eta)),
+      h("dt", {}, "W_P, W_I, W_D"), h("dd", {}, `${vec(w.W_P)} ${vec(w.W_I)} ${vec(w.W_D)}`),
+      h("dt", {}, "Created"), h("dd", {}, fmtTime(doc.created_at)),
+    ),
+    plant && doc.comparison ? comparisonTable(doc.comparison, plant, ["Learned PID", baselineName(req.baseline)]) : null,
+    plant && doc.gains ? gainsBlock(doc.gains, plant) : null,
+  );
+}
+
+function closeCompare() {
+  purge($('[data-plot="compare"]'));
+  replace($("[data-compare-body]"));
+  $("[data-compare-panel]").hidden = true;
+}

@@ -1,0 +1,224 @@
+/** Plant card: choose a catalog plant or paste a state-space model; show channels, model and J. */
+
+import { api, ApiError } from "../api.js";
+import { $, $$, h, replace, fmt, channelLabel } from "../dom.js";
+import { clearErrors, showApiErrors, showFieldError, readNumber } from "../fields.js";
+import { matrixTable, parseMatrix, matrixToText } from "../matrix.js";
+import { store } from "../store.js";
+
+const CUSTOM = "__custom__";
+const card = () => $('[data-scope="plant"]');
+const select = () => $("[data-plant-select]");
+const opRow = () => $("[data-operating-point]");
+const customForm = () => $("[data-custom-plant]");
+
+/** Does this catalog plant have the P−/P+ operating points? */
+const hasOperatingPoints = (id) => id === "quadruple-tank";
+
+export async function initPlant() {
+  const plants = await api.plants();
+  store.set("plants", plants);
+  const sel = select();
+  replace(
+    sel,
+    plants.map((p) => h("option", { value: p.id }, p.name || p.id)),
+    h("option", { value: CUSTOM }, "Custom state-space model…"),
+  );
+  sel.addEventListener("change", () => onSelect());
+  for (const r of $$('input[name="operating-point"]')) r.addEventListener("change", () => onSelect());
+  customForm().addEventListener("submit", (ev) => {
+    ev.preventDefault();
+    useCustom();
+  });
+  store.on("running", (running) => {
+    sel.disabled = running;
+    for (const el of $$("input, select, textarea, button", opRow())) el.disabled = running;
+    for (const el of $$("input, select, textarea, button", customForm())) el.disabled = running;
+  });
+}
+
+function currentSpec() {
+  const id = select().value;
+  if (id === CUSTOM) return null;
+  if (hasOperatingPoints(id)) {
+    const op = ($('input[name="operating-point"]:checked') || {}).value || "P-";
+    return { id, params: { operating_point: op } };
+  }
+  return id;
+}
+
+async function onSelect() {
+  const id = select().value;
+  opRow().hidden = !hasOperatingPoints(id);
+  customForm().hidden = id !== CUSTOM;
+  clearErrors(card());
+  if (id === CUSTOM) {
+    const ta = $('[data-cp="A"]');
+    if (!ta.value.trim()) prefillCustom();
+    replace($("[data-plant-info]"), h("p", { class: "hint" }, "Paste a model and press “Use this model”."));
+    return;
+  }
+  await loadPlant(currentSpec());
+}
+
+/** Load a plant by spec (id, {id, params} or a state-space dict), put it in the store. */
+export async function loadPlant(spec) {
+  const info = $("[data-plant-info]");
+  info.classList.add("loading");
+  try {
+    const doc = typeof spec === "string" ? await api.plant(spec) : await api.describePlant(spec);
+    store.set("plantSpec", spec);
+    store.set("plant", doc);
+    renderInfo(doc);
+    return doc;
+  } catch (err) {
+    if (err instanceof ApiError && err.fieldErrors.length) {
+      const rest = showApiErrors(err.fieldErrors, [card()]);
+      if (rest.length) setActionError(rest.join(" "));
+    } else {
+      setActionError(err.message);
+    }
+    throw err;
+  } finally {
+    info.classList.remove("loading");
+  }
+}
+
+function setActionError(msg) {
+  const el = $('[data-action-error="plant"]');
+  el.textContent = msg || "";
+  if (msg && customForm().hidden) {
+    // The error concerns the plant choice itself: show it at the select.
+    showFieldError(select(), msg);
+    el.textContent = "";
+  }
+}
+
+/** Show a spec in the controls (used when reopening a saved session). */
+export async function selectSpec(spec) {
+  clearErrors(card());
+  if (typeof spec === "string") {
+    select().value = spec;
+  } else if (spec && spec.type === "state-space") {
+    select().value = CUSTOM;
+    fillCustom(spec);
+  } else if (spec && spec.id) {
+    select().value = spec.id;
+    const op = spec.params && spec.params.operating_point;
+    if (op) for (const r of $$('input[name="operating-point"]')) r.checked = r.value === op;
+  }
+  opRow().hidden = !hasOperatingPoints(select().value);
+  customForm().hidden = select().value !== CUSTOM;
+  return loadPlant(spec);
+}
+
+function prefillCustom() {
+  // A mass-spring-damper as a starting point: x = (position, velocity), one force input.
+  fillCustom({
+    A: [[0, 1], [-2, -0.5]], B: [[0], [1]], C: [[1, 0]], dt: 0.01, domain: "continuous",
+    input_names: ["force"], output_names: ["position"],
+  });
+}
+
+function fillCustom(spec) {
+  $('[data-cp="A"]').value = matrixToText(spec.A);
+  $('[data-cp="B"]').value = matrixToText(spec.B);
+  $('[data-cp="C"]').value = matrixToText(spec.C);
+  $('[data-cp="D"]').value = spec.D ? matrixToText(spec.D) : "";
+  $('[data-cp="dt"]').value = spec.dt ?? 0.01;
+  $('[data-cp="domain"]').value = spec.domain || "continuous";
+  $('[data-cp="input_names"]').value = (spec.input_names || []).join(", ");
+  $('[data-cp="output_names"]').value = (spec.output_names || []).join(", ");
+}
+
+function readCustom() {
+  const errors = [];
+  const spec = { type: "state-space" };
+  for (const key of ["A", "B", "C", "D"]) {
+    const el = $(`[data-cp="${key}"]`);
+    if (key === "D" && !el.value.trim()) continue;
+    try {
+      spec[key] = parseMatrix(el.value);
+    } catch (e) {
+      errors.push({ el, msg: e.message });
+    }
+  }
+  const dt = readNumber($('[data-cp="dt"]'), errors, { required: true });
+  if (dt !== undefined) spec.dt = dt;
+  spec.domain = $('[data-cp="domain"]').value;
+  for (const key of ["input_names", "output_names"]) {
+    const names = $(`[data-cp="${key}"]`).value.split(",").map((s) => s.trim()).filter(Boolean);
+    if (names.length) spec[key] = names;
+  }
+  return { spec, errors };
+}
+
+async function useCustom() {
+  clearErrors(card());
+  $('[data-action-error="plant"]').textContent = "";
+  const { spec, errors } = readCustom();
+  if (errors.length) {
+    for (const e of errors) showFieldError(e.el, e.msg);
+    errors[0].el.focus();
+    return;
+  }
+  try {
+    await loadPlant(spec);
+  } catch {
+    /* shown at the fields */
+  }
+}
+
+function channelTable(title, channels) {
+  return h(
+    "table",
+    { class: "channels" },
+    h("caption", {}, title),
+    h("thead", {}, h("tr", {}, h("th", { attrs: { scope: "col" } }, "name"), h("th", { attrs: { scope: "col" } }, "unit"))),
+    h("tbody", {}, channels.map((c) => h("tr", {}, h("td", {}, c.name), h("td", {}, c.unit || "—")))),
+  );
+}
+
+function renderInfo(doc) {
+  const info = $("[data-plant-info]");
+  const facts = h(
+    "p",
+    { class: "facts small" },
+    `${doc.linear ? "Linear" : "Nonlinear"} · ${doc.n_states} states · ${doc.inputs.length} inputs · ${doc.outputs.length} outputs · Δt = ${fmt(doc.dt)} s`,
+  );
+  const parts = [
+    doc.description ? h("p", { class: "small muted" }, doc.description) : null,
+    facts,
+    h("div", { class: "channel-tables" }, channelTable("Inputs u", doc.inputs), channelTable("Outputs y", doc.outputs)),
+  ];
+  if (doc.model) {
+    const states = Array.from({ length: doc.n_states }, (_, i) => ({ name: `x${i + 1}` }));
+    parts.push(
+      h(
+        "details",
+        { class: "advanced" },
+        h("summary", {}, "Model A, B, C, D (continuous)"),
+        h(
+          "div",
+          { class: "model-grid" },
+          matrixTable(doc.model.A, { caption: "A", rows: states, cols: states, digits: 3 }),
+          matrixTable(doc.model.B, { caption: "B", rows: states, cols: doc.inputs, digits: 3 }),
+          matrixTable(doc.model.C, { caption: "C", rows: doc.outputs, cols: states, digits: 3 }),
+          doc.model.D ? matrixTable(doc.model.D, { caption: "D", rows: doc.outputs, cols: doc.inputs, digits: 3 }) : null,
+        ),
+      ),
+    );
+  }
+  if (doc.jacobian) {
+    parts.push(
+      h(
+        "div",
+        { class: "exact-j" },
+        h("span", { class: "label-like" }, "Exact one-step Jacobian J = HΓ"),
+        matrixTable(doc.jacobian, { rows: doc.outputs, cols: doc.inputs }),
+        h("p", { class: "hint" }, `Rows: outputs (${doc.outputs.map(channelLabel).join(", ")}); columns: inputs (${doc.inputs.map(channelLabel).join(", ")}).`),
+      ),
+    );
+  }
+  replace(info, parts);
+}

@@ -1,0 +1,373 @@
+/** The Lab's current session: start, stream episodes (batched redraws), stop, finish, reopen. */
+
+import { api, ApiError, openStream } from "../api.js";
+import { $, h, replace, fmt, coalesce } from "../dom.js";
+import { clearErrors, showApiErrors, showLocalErrors } from "../fields.js";
+import { show, purge, costFigure, channelsFigure, gainsFigure, downloadPng, PID_COLOR, BASE_COLOR } from "../plots.js";
+import { plantKey } from "../defaults.js";
+import { store } from "../store.js";
+import { readSessionBody } from "./learning.js";
+import { normaliseTrace } from "./trajectory.js";
+import { comparisonTable, gainsBlock, baselineName } from "./results.js";
+
+const TERMINAL = new Set(["converged", "max_episodes", "stopped", "diverged", "failed"]);
+const plotEls = () => ({
+  cost: $('[data-plot="cost"]'),
+  gains: $('[data-plot="gains"]'),
+  outputs: $('[data-plot="outputs"]'),
+  inputs: $('[data-plot="inputs"]'),
+});
+
+/** The session shown in the Lab; replaced (and its socket closed) when another is shown. */
+let cur = null;
+
+function blank(plant) {
+  return {
+    id: null,
+    plant,
+    spec: store.get("plantSpec"),
+    episodes: [],
+    traj: null, // {label, t, y, u}
+    baseline: null, // {label, t, y, u}
+    maxEpisodes: null,
+    doc: null,
+    stream: null,
+    poll: null,
+    dirty: { cost: true, traj: true },
+    gen: 0,
+  };
+}
+
+const redraw = coalesce(draw, 250);
+
+export function initSession({ onFinished } = {}) {
+  const els = plotEls();
+  for (const key of Object.keys(els)) {
+    $(`[data-png="${key}"]`).addEventListener("click", () => downloadPng(els[key], `pidlab-${key}`));
+  }
+  store.on("plant", (plant) => {
+    // A new plant: the Lab shows no session until one starts or is reopened.
+    if (cur && cur.plant === plant) return;
+    reset(plant);
+  });
+  finishedHook = onFinished || (() => {});
+}
+let finishedHook = () => {};
+let gen = 0;
+
+/** Drop the current session from the Lab: close its socket, stop polling, purge its plots. */
+export function reset(plant = store.get("plant")) {
+  if (cur) {
+    if (cur.stream) cur.stream.close();
+    clearInterval(cur.poll);
+  }
+  for (const el of Object.values(plotEls())) purge(el);
+  cur = blank(plant);
+  cur.gen = ++gen;
+  store.set("session", null);
+  store.set("running", false);
+  setStatus("");
+  setText("[data-episode-count]", "—");
+  setText("[data-best-cost]", "—");
+  setText("[data-reason]", "—");
+  setText("[data-session-id]", "—");
+  replace($("[data-comparison]"));
+  replace($("[data-final-gains]"));
+  $("[data-results-note]").textContent = "The comparison appears when a session ends. Lower is better for every metric.";
+  if (plant) {
+    cur.dirty = { cost: true, traj: true };
+    draw();
+  }
+}
+
+function setText(sel, text) {
+  $(sel).textContent = text;
+}
+
+/** The status element shows exactly the API's status word. */
+function setStatus(word) {
+  const el = $("[data-status]");
+  el.textContent = word || "";
+  el.dataset.word = word || "";
+  $("[data-status-empty]").hidden = Boolean(word);
+}
+
+const sessionScopes = () => [
+  $('[data-scope="plant"]'), $('[data-scope="scenario"]'), $('[data-scope="jacobian"]'), $('[data-scope="session"]'),
+];
+const errorLine = () => $('[data-action-error="session"]');
+
+/** Read the setup, POST the session, then stream it. */
+export async function startLearning() {
+  clearErrors(...sessionScopes());
+  errorLine().textContent = "";
+  const errors = [];
+  const body = readSessionBody(errors);
+  if (showLocalErrors(errors)) return;
+  const btn = $("[data-start]");
+  btn.disabled = true;
+  let created;
+  try {
+    created = await api.createSession(body);
+  } catch (err) {
+    btn.disabled = false;
+    if (err instanceof ApiError) {
+      const rest = showApiErrors(err.fieldErrors, sessionScopes());
+      if (rest.length || !err.fieldErrors.length) errorLine().textContent = rest.length ? rest.join(" ") : err.message;
+    } else {
+      errorLine().textContent = String(err.message || err);
+    }
+    return;
+  }
+  reset();
+  const s = cur;
+  s.id = created.id;
+  s.maxEpisodes = body.max_episodes ?? null;
+  setText("[data-session-id]", short(s.id));
+  $("[data-session-id]").title = s.id;
+  setStatus(created.status || "queued");
+  store.set("running", true);
+  $("[data-stop]").disabled = false;
+  connect(s);
+  // The full request (every default filled in) tells us the exact scenario and baseline.
+  try {
+    const doc = await api.session(s.id);
+    if (s !== cur) return;
+    s.doc = s.doc || doc;
+    s.maxEpisodes = (doc.request && doc.request.max_episodes) ?? s.maxEpisodes;
+    if (!TERMINAL.has(doc.status) && $("[data-status]").textContent === "queued") setStatus(doc.status);
+    runBaseline(s, doc.request || body);
+  } catch {
+    runBaseline(s, body);
+  }
+  $(".status-panel").scrollIntoView({ behavior: "smooth", block: "start" });
+}
+
+const short = (id) => (id && id.length > 12 ? `${id.slice(0, 8)}…` : id || "—");
+
+function connect(s) {
+  s.stream = openStream(s.id, {
+    onFrame: (f) => {
+      if (s !== cur) return;
+      if ($("[data-status]").textContent === "queued") setStatus("running");
+      addEpisode(s, { index: f.index, cost: f.cost, gains: f.gains });
+      const tr = normaliseTrace(f);
+      if (tr) {
+        s.traj = { label: `PID, episode ${f.index}`, ...tr };
+        s.dirty.traj = true;
+      }
+      redraw();
+    },
+    onEnd: (f) => {
+      if (s !== cur) return;
+      setStatus(f.status);
+      if (f.reason) setText("[data-reason]", f.reason);
+      finish(s);
+    },
+    onClose: ({ ended }) => {
+      if (s !== cur || ended) return;
+      // The socket dropped before the end frame: fall back to polling the document.
+      s.poll = setInterval(async () => {
+        try {
+          const doc = await api.session(s.id);
+          if (s !== cur) return;
+          if (TERMINAL.has(doc.status)) {
+            clearInterval(s.poll);
+            finish(s, doc);
+          }
+        } catch {
+          /* keep trying */
+        }
+      }, 1000);
+    },
+  });
+}
+
+function addEpisode(s, e) {
+  const eps = s.episodes;
+  if (eps.length && e.index <= eps[eps.length - 1].index) {
+    const k = eps.findIndex((x) => x.index === e.index);
+    if (k >= 0) eps[k] = e;
+    else {
+      eps.push(e);
+      eps.sort((a, b) => a.index - b.index);
+    }
+  } else eps.push(e);
+  s.dirty.cost = true;
+}
+
+async function runBaseline(s, req) {
+  const body = { plant: req.plant || s.spec, scenario: req.scenario };
+  if (req.baseline) body.controller = req.baseline;
+  try {
+    const sim = await api.simulate(body);
+    if (s !== cur) return;
+    const tr = normaliseTrace(sim);
+    const name = baselineName(sim.controller || req.baseline);
+    s.baseline = { label: sim.status === "diverged" ? `${name} (diverged)` : name, ...tr };
+    s.baselineName = name;
+    s.dirty.traj = true;
+    redraw();
+  } catch {
+    /* the baseline overlay is a help, not a requirement */
+  }
+}
+
+async function runBest(s, doc) {
+  if (!doc.gains) return;
+  const req = doc.request || {};
+  const body = { plant: req.plant || doc.plant || s.spec, controller: { type: "pid", ...doc.gains } };
+  if (req.scenario) body.scenario = req.scenario;
+  try {
+    const sim = await api.simulate(body);
+    if (s !== cur) return;
+    const tr = normaliseTrace(sim);
+    const at = doc.best_episode !== undefined && doc.best_episode !== null ? `, episode ${doc.best_episode}` : "";
+    s.traj = { label: `PID best${at}${sim.status === "diverged" ? " (diverged)" : ""}`, ...tr };
+    s.dirty.traj = true;
+    redraw();
+  } catch {
+    /* keep the last streamed episode */
+  }
+}
+
+async function finish(s, doc = null) {
+  if (s.finishing) return;
+  s.finishing = true;
+  if (s.stream) s.stream.close();
+  try {
+    if (!doc) {
+      doc = await api.session(s.id);
+      // The store may lag the end frame by a moment; ask again once.
+      if (!TERMINAL.has(doc.status)) {
+        await new Promise((r) => setTimeout(r, 300));
+        doc = await api.session(s.id);
+      }
+    }
+  } catch (err) {
+    errorLine().textContent = `The session ended but its result could not be read: ${err.message}`;
+    store.set("running", false);
+    $("[data-stop]").disabled = true;
+    return;
+  }
+  if (s !== cur) return;
+  s.doc = doc;
+  if (Array.isArray(doc.episodes) && doc.episodes.length) {
+    s.episodes = doc.episodes.map((e) => ({ index: e.index, cost: e.cost, gains: e.gains }));
+    s.dirty.cost = true;
+  }
+  showDocument(s, doc);
+  store.set("running", false);
+  $("[data-stop]").disabled = true;
+  if (doc.gains) {
+    store.set("lastGains", { key: plantKey(s.spec), gains: doc.gains, label: `${doc.status}, ${s.episodes.length} episodes` });
+  }
+  runBest(s, doc);
+  redraw();
+  finishedHook(doc);
+}
+
+function showDocument(s, doc) {
+  setStatus(doc.status);
+  setText("[data-reason]", doc.reason || "—");
+  store.set("session", doc);
+  renderResults(s, doc);
+}
+
+function renderResults(s, doc) {
+  const plant = s.plant;
+  const note = $("[data-results-note]");
+  if (doc.comparison) {
+    const req = doc.request || {};
+    replace($("[data-comparison]"), comparisonTable(doc.comparison, plant, ["Learned PID", baselineName(req.baseline)]));
+    note.textContent = "Learned PID against the baseline on the same scenario. Lower is better for every metric.";
+  } else {
+    replace($("[data-comparison]"), h("p", { class: "muted" }, TERMINAL.has(doc.status) ? "No comparison for this session (no episode completed)." : ""));
+  }
+  if (doc.gains) {
+    const at = doc.best_episode !== undefined && doc.best_episode !== null ? ` (best: episode ${doc.best_episode})` : "";
+    replace($("[data-final-gains]"), gainsBlock(doc.gains, plant, `Final gains${at}`));
+  }
+}
+
+/** Ask the server to stop the current session; the stream then ends with "stopped". */
+export async function stopLearning() {
+  const s = cur;
+  if (!s || !s.id) return;
+  $("[data-stop]").disabled = true;
+  try {
+    const doc = await api.stopSession(s.id);
+    if (s !== cur) return;
+    if (doc && TERMINAL.has(doc.status)) {
+      setStatus(doc.status);
+      if (!s.stream || !s.stream.open) finish(s, doc);
+    }
+  } catch (err) {
+    errorLine().textContent = err.message;
+    $("[data-stop]").disabled = !store.get("running");
+  }
+}
+
+/** Show a saved session (already loaded plant) in the Lab; streams it if it is still running. */
+export function openDocument(doc) {
+  reset();
+  const s = cur;
+  s.id = doc.id;
+  s.doc = doc;
+  s.maxEpisodes = doc.request && doc.request.max_episodes;
+  s.episodes = (doc.episodes || []).map((e) => ({ index: e.index, cost: e.cost, gains: e.gains }));
+  s.dirty.cost = true;
+  setText("[data-session-id]", short(doc.id));
+  $("[data-session-id]").title = doc.id;
+  runBaseline(s, doc.request || { plant: doc.plant });
+  if (TERMINAL.has(doc.status)) {
+    showDocument(s, doc);
+    runBest(s, doc);
+  } else {
+    setStatus(doc.status);
+    store.set("running", true);
+    $("[data-stop]").disabled = doc.mine === false;
+    connect(s);
+  }
+  redraw();
+}
+
+/* ------------------------------------------------------------------ drawing */
+
+function draw() {
+  const s = cur;
+  if (!s || !s.plant) return;
+  const els = plotEls();
+  const plant = s.plant;
+  if (s.dirty.cost) {
+    const eps = s.episodes;
+    show(els.cost, costFigure([{ name: "PID", x: eps.map((e) => e.index), y: eps.map((e) => e.cost), color: PID_COLOR }]));
+    show(els.gains, gainsFigure(eps, plant.inputs, plant.outputs));
+    const n = eps.length;
+    setText("[data-episode-count]", n ? `${n}${s.maxEpisodes ? ` / ${s.maxEpisodes}` : ""}` : "—");
+    if (n) {
+      let best = eps[0];
+      for (const e of eps) if (e.cost < best.cost) best = e;
+      setText("[data-best-cost]", `${fmt(best.cost)} (ep. ${best.index})`);
+    }
+    s.dirty.cost = false;
+  }
+  if (s.dirty.traj) {
+    const ys = [];
+    const us = [];
+    if (s.traj) {
+      ys.push({ name: s.traj.label, t: s.traj.t, rows: s.traj.y, color: PID_COLOR });
+      us.push({ name: s.traj.label, t: s.traj.t, rows: s.traj.u, color: PID_COLOR, shape: "hv" });
+    }
+    if (s.baseline) {
+      ys.push({ name: s.baseline.label, t: s.baseline.t, rows: s.baseline.y, color: BASE_COLOR, dash: "dash" });
+      us.push({ name: s.baseline.label, t: s.baseline.t, rows: s.baseline.u, color: BASE_COLOR, dash: "dash", shape: "hv" });
+    }
+    show(els.outputs, channelsFigure(plant.outputs, ys, { empty: "Outputs of the current episode appear here" }));
+    show(els.inputs, channelsFigure(plant.inputs, us, { empty: "Inputs of the current episode appear here" }));
+    s.dirty.traj = false;
+  }
+}
+
+/** For tests: is a stream open right now? */
+export const streamOpen = () => Boolean(cur && cur.stream && cur.stream.open);
