@@ -1,0 +1,1 @@
+"""Tests of pidlab's numerical core (a package, so module names cannot clash with tests/api)."""

@@ -1,0 +1,126 @@
+"""Controllers: the eq. 36 LQR from eq. 35's weights, matrix PID specs, saturation, bad specs."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+from numpy.testing import assert_allclose
+from scipy.linalg import solve_continuous_are
+
+from pidlab.core import jobs
+from pidlab.core.controllers import Gains, lqr_gain, make_controller
+from pidlab.core.errors import PidlabError
+from pidlab.core.plants import catalog
+
+from .reference import CAT_A, CAT_B, K_EQ36, LQR_POLES, Q_EQ35, R_EQ35
+
+
+@pytest.fixture(scope="module")
+def plant():
+    return catalog.get_plant("catamaran")
+
+
+def _riccati_gain(a, b, q, r):
+    """K = R⁻¹BᵀP from scipy's continuous algebraic Riccati solver (not python-control)."""
+    p = solve_continuous_are(a, b, q, r)
+    return np.linalg.solve(r, b.T @ p)
+
+
+def test_lqr_gain_from_eq35_is_eq36(plant):
+    K = lqr_gain(plant, Q_EQ35, R_EQ35)
+    # PAPER.md §6: the corrected model gives eq. 36 to within 0.01 (printed to 2 decimals).
+    assert_allclose(K, K_EQ36, atol=0.02, rtol=0)
+    assert_allclose(K, _riccati_gain(CAT_A, CAT_B, Q_EQ35, R_EQ35), rtol=1e-8, atol=1e-10)
+
+
+def test_lqr_from_q_and_r_through_run_simulation(plant):
+    body = {"plant": "catamaran",
+            "controller": {"type": "lqr", "Q": Q_EQ35.tolist(), "R": R_EQ35.tolist()}}
+    result = jobs.run_simulation(body)
+    K = np.asarray(result["controller"]["K"])
+    assert_allclose(K, K_EQ36, atol=0.02, rtol=0)
+    assert result["controller"]["type"] == "lqr"
+    assert_allclose(result["controller"]["Q"], Q_EQ35, rtol=0, atol=0)
+
+
+def test_lqr_closed_loop_poles_are_papers():
+    poles = np.sort_complex(np.linalg.eigvals(CAT_A - CAT_B @ K_EQ36))
+    assert_allclose(poles, np.sort_complex(LQR_POLES), atol=0.1, rtol=0)
+
+
+def test_default_controller_is_the_eq36_lqr(plant):
+    ctrl = make_controller(plant, None)
+    assert ctrl.type == "lqr"
+    assert_allclose(ctrl.K, K_EQ36, rtol=0, atol=0)
+    ctrl = make_controller(plant, {"type": "lqr"})
+    assert_allclose(ctrl.K, K_EQ36, rtol=0, atol=0)
+
+
+def test_pid_missing_matrices_are_zero(plant):
+    ctrl = make_controller(plant, {"type": "pid", "Kp": [[1.0, 2.0], [3.0, 4.0]]})
+    assert_allclose(ctrl.gains.Kp, [[1, 2], [3, 4]], rtol=0, atol=0)
+    assert_allclose(ctrl.gains.Ki, np.zeros((2, 2)), rtol=0, atol=0)
+    assert_allclose(ctrl.gains.Kd, np.zeros((2, 2)), rtol=0, atol=0)
+    assert_allclose(ctrl.K, np.zeros((2, 4)), rtol=0, atol=0)
+    assert ctrl.to_dict() == {"type": "pid", "Kp": [[1.0, 2.0], [3.0, 4.0]],
+                              "Ki": [[0.0, 0.0], [0.0, 0.0]], "Kd": [[0.0, 0.0], [0.0, 0.0]]}
+
+
+def test_gains_copy_is_independent():
+    g = Gains.zeros(2, 3)
+    h = g.copy()
+    h.Kp[0, 0] = 1.0
+    assert g.Kp[0, 0] == 0.0
+    assert g.Kp.shape == (2, 3)
+
+
+def test_saturation_clips_the_command_not_the_disturbance():
+    # A big proportional gain on a 10 cm error would ask for far more than 0.5 deg.
+    body = {
+        "plant": "catamaran",
+        "scenario": {"control_start": 0.0, "x0": [0.1, 0.0, 1.0, 0.0]},
+        "controller": {"type": "pid", "Kp": [[100.0, 0.0], [0.0, 100.0]],
+                       "u_min": [-0.5, -0.5], "u_max": [0.5, 0.5]},
+    }
+    result = jobs.run_simulation(body)
+    t = np.asarray(result["t"])
+    w = 5.0 * np.sin(2 * np.pi * 0.8 * t[:, None] + np.array([0.0, 1.0]))
+    command = np.asarray(result["u"]) - w
+    assert np.all(command <= 0.5 + 1e-12)
+    assert np.all(command >= -0.5 - 1e-12)
+    assert np.isclose(np.abs(command).max(), 0.5)  # it did saturate
+    assert result["controller"]["u_max"] == [0.5, 0.5]
+
+
+@pytest.mark.parametrize(
+    ("controller", "loc"),
+    [
+        ({"type": "mpc"}, ("controller", "type")),
+        ({"type": "pid", "Kp": [[float("nan"), 0.0], [0.0, 0.0]]}, ("controller", "Kp")),
+        ({"type": "pid", "Kd": [[1.0, 0.0, 0.0], [0.0, 0.0, 0.0]]}, ("controller", "Kd")),
+        ({"type": "pid", "Ki": [[float("inf"), 0.0], [0.0, 0.0]]}, ("controller", "Ki")),
+        ({"type": "lqr", "K": [[1.0, 2.0], [3.0, 4.0]]}, ("controller", "K")),
+        ({"type": "lqr", "Q": Q_EQ35.tolist(), "R": [[1.0, 0.0], [0.0, -1.0]]}, ("controller", "R")),
+        ({"type": "lqr", "Q": Q_EQ35.tolist(), "R": [[0.0, 0.0], [0.0, 0.0]]}, ("controller", "R")),
+        ({"type": "lqr", "Q": (-np.eye(4)).tolist(), "R": R_EQ35.tolist()}, ("controller", "Q")),
+        ({"type": "lqr", "Q": np.eye(3).tolist(), "R": R_EQ35.tolist()}, ("controller", "Q")),
+        ({"type": "pid", "u_min": [1.0, 1.0], "u_max": [0.0, 2.0]}, ("controller", "u_min")),
+        ({"type": "pid", "u_max": [1.0]}, ("controller", "u_max")),
+    ],
+)
+def test_bad_controller_is_a_located_error(controller, loc):
+    with pytest.raises(PidlabError) as info:
+        jobs.run_simulation({"plant": "catamaran", "controller": controller})
+    assert info.value.loc == loc
+    assert isinstance(info.value, ValueError)
+    assert info.value.msg
+
+
+def test_lqr_without_a_stabilising_solution_is_a_located_error():
+    # x2 is unstable (discrete eigenvalue 1.1) and no input reaches it.
+    plant = {"type": "state-space", "A": [[0.5, 0.0], [0.0, 1.1]], "B": [[1.0], [0.0]],
+             "C": [[1.0, 1.0]], "dt": 0.1, "domain": "discrete"}
+    with pytest.raises(PidlabError) as info:
+        jobs.run_simulation({"plant": plant,
+                             "controller": {"type": "lqr", "Q": np.eye(2).tolist(), "R": [[1.0]]}})
+    assert info.value.loc == ("controller", "Q")

@@ -1,0 +1,160 @@
+"""The closed-loop engine against python-control and hand-written numpy recursions."""
+
+from __future__ import annotations
+
+import control
+import numpy as np
+import pytest
+from numpy.testing import assert_allclose
+
+from pidlab.core import jobs
+from pidlab.core.controllers import make_controller
+from pidlab.core.plants import catalog
+from pidlab.core.scenario import make_scenario
+from pidlab.core.simulate import decimation, simulate
+
+from .reference import (
+    CAT_A,
+    CAT_B,
+    CAT_C,
+    CAT_DT,
+    KD_EQ40,
+    KP_EQ40,
+    Q_EQ35,
+    R_EQ35,
+    discrete_pd_matrix,
+    zoh_expm,
+)
+
+PHI, GAMMA = zoh_expm(CAT_A, CAT_B, CAT_DT)
+
+
+def _wave(t, amplitude=5.0, frequency=0.8, phase=(0.0, 1.0)):
+    return amplitude * np.sin(2 * np.pi * frequency * t[:, None] + np.asarray(phase))
+
+
+@pytest.mark.parametrize("x0", [[0.0, 0.0, 0.0, 0.0], [0.1, -0.2, 1.0, 0.5]])
+def test_lqr_loop_equals_python_control_forced_response(x0):
+    body = {"plant": "catamaran",
+            "scenario": {"control_start": 0.0, "x0": x0},
+            "controller": {"type": "lqr", "Q": Q_EQ35.tolist(), "R": R_EQ35.tolist()}}
+    result = jobs.run_simulation(body)
+    K = np.asarray(result["controller"]["K"])
+    t, y, u = (np.asarray(result[k]) for k in ("t", "y", "u"))
+    assert t.shape == (1501,)
+    assert_allclose(t, np.arange(1501) * CAT_DT, rtol=0, atol=1e-12)
+    w = _wave(t)
+    loop = control.ss(PHI - GAMMA @ K, GAMMA, CAT_C, np.zeros((2, 2)), CAT_DT)
+    ref = control.forced_response(loop, T=t, U=w.T, X0=x0)
+    assert_allclose(y, ref.outputs.T, rtol=1e-9, atol=1e-12)
+    # u[k] is what acted over [t_k, t_k+1): the feedback plus the disturbance.
+    assert_allclose(u, -ref.states.T @ K.T + w, rtol=1e-9, atol=1e-11)
+    assert result["status"] == "ok" and result["reason"] is None
+
+
+def test_open_loop_before_control_start_is_the_zoh_recursion():
+    body = {"plant": "catamaran", "scenario": {"x0": [0.05, 0.0, -0.5, 0.0], "u0": [1.0, -2.0]},
+            "controller": {"type": "pid", "Kp": KP_EQ40.tolist(), "Kd": KD_EQ40.tolist()}}
+    result = jobs.run_simulation(body)
+    t, y, u = (np.asarray(result[k]) for k in ("t", "y", "u"))
+    k_on = 500  # control_start 5 s at dt 0.01 s
+    w = _wave(t)
+    assert_allclose(u[:k_on], np.array([1.0, -2.0]) + w[:k_on], rtol=0, atol=1e-12)
+    x = np.array([0.05, 0.0, -0.5, 0.0])
+    for k in range(k_on + 1):  # y[k_on] still only depends on inputs before control
+        assert_allclose(y[k], CAT_C @ x, rtol=1e-10, atol=1e-13)
+        x = PHI @ x + GAMMA @ (np.array([1.0, -2.0]) + w[k])
+
+
+def test_pd_loop_equals_the_augmented_state_recursion_and_decays():
+    x0 = np.array([0.1, -0.2, 1.0, 0.5])
+    body = {"plant": "catamaran",
+            "scenario": {"duration": 60.0, "control_start": 0.0, "x0": x0.tolist(),
+                         "disturbance": {"type": "none"}},
+            "controller": {"type": "pid", "Kp": KP_EQ40.tolist(), "Kd": KD_EQ40.tolist()}}
+    result = jobs.run_simulation(body)
+    y = np.asarray(result["y"])
+    # At the first control sample the backward difference has no earlier error: e_d = 0,
+    # i.e. the memory state y_{-1} starts at y_0.
+    z = np.concatenate([x0, CAT_C @ x0])
+    a_aug = discrete_pd_matrix(PHI, GAMMA, CAT_C, KP_EQ40, KD_EQ40, CAT_DT)
+    ref = np.empty_like(y)
+    for k in range(y.shape[0]):
+        ref[k] = z[:4] @ CAT_C.T
+        z = a_aug @ z
+    assert_allclose(y, ref, rtol=1e-8, atol=1e-12)
+    assert result["status"] == "ok"
+    # All eigenvalues are inside the unit circle (slowest |λ| ≈ 0.998 per sample): after
+    # 60 s the 1 deg initial pitch has decayed below 1e-5.
+    assert np.abs(y[-100:]).max() < 1e-5 * np.abs(y[0]).max()
+
+
+def test_lqr_tracks_a_reference():
+    # x_target/u_base solve the steady-state equations, so y → d with no steady error.
+    body = {"plant": "catamaran",
+            "scenario": {"duration": 30.0, "control_start": 0.0, "reference": [0.1, 0.5],
+                         "disturbance": {"type": "none"}}}
+    y = np.asarray(jobs.run_simulation(body)["y"])
+    assert_allclose(y[-1], [0.1, 0.5], rtol=1e-8, atol=1e-10)
+
+
+def test_unstable_loop_is_cut_and_reported():
+    body = {"plant": "catamaran",
+            "scenario": {"control_start": 0.0, "x0": [0.01, 0.0, 0.0, 0.0]},
+            "controller": {"type": "pid", "Kp": [[-1e4, 0.0], [0.0, -1e4]]}}
+    result = jobs.run_simulation(body)
+    assert result["status"] == "diverged"
+    assert "exceeded" in result["reason"] and "t = " in result["reason"]
+    n = len(result["t"])
+    assert 0 < n < 1501
+    assert np.asarray(result["y"]).shape == (n, 2)
+    assert np.asarray(result["u"]).shape == (n, 2)
+    for key in ("t", "y", "u"):
+        assert np.isfinite(np.asarray(result[key])).all()
+    limit = catalog.get_plant("catamaran").divergence_limit
+    assert np.abs(np.asarray(result["u"])).max() <= limit
+    for values in result["metrics"].values():
+        assert all(v is None or np.isfinite(v) for v in values)
+
+
+def test_noise_is_seeded_and_additive():
+    plant = catalog.get_plant("catamaran")
+    none = make_controller(plant, {"type": "none"})
+    clean = simulate(plant, make_scenario(plant, {}), none)
+    a = simulate(plant, make_scenario(plant, {"noise_std": [0.01, 0.1], "seed": 0}), none)
+    b = simulate(plant, make_scenario(plant, {"noise_std": [0.01, 0.1], "seed": 0}), none)
+    c = simulate(plant, make_scenario(plant, {"noise_std": [0.01, 0.1], "seed": 1}), none)
+    assert np.array_equal(a.y, b.y) and np.array_equal(a.u, b.u)
+    assert not np.allclose(a.y, c.y)
+    # Open loop, the noise only touches the measurement: y − y_clean is the noise itself,
+    # with the asked standard deviation and zero mean, within 4 standard errors
+    # (1501 samples: the std's relative standard error is 1/√(2·1501) ≈ 1.8 %).
+    noise = a.y - clean.y
+    assert_allclose(a.u, clean.u, rtol=0, atol=0)
+    assert_allclose(noise.std(axis=0), [0.01, 0.1], rtol=4 / np.sqrt(2 * 1501))
+    assert np.all(np.abs(noise.mean(axis=0)) < 4 * np.array([0.01, 0.1]) / np.sqrt(1501))
+
+
+def test_noisy_closed_loop_runs_are_identical_for_one_seed():
+    body = {"plant": "catamaran", "scenario": {"noise_std": [0.001, 0.01], "seed": 3},
+            "controller": {"type": "pid", "Kp": KP_EQ40.tolist(), "Kd": KD_EQ40.tolist()}}
+    first, second = jobs.run_simulation(body), jobs.run_simulation(body)
+    other = jobs.run_simulation({**body, "scenario": {"noise_std": [0.001, 0.01], "seed": 4}})
+    for key in ("y", "u"):
+        assert np.array_equal(first[key], second[key])
+        assert not np.array_equal(first[key], other[key])
+
+
+@pytest.mark.parametrize(("n", "max_points", "expected"),
+                         [(10, None, None), (10, 10, None), (10, 20, None), (11, 3, [0, 5, 10]),
+                          (1501, 300, "300-endpoints")])
+def test_decimation_keeps_first_and_last(n, max_points, expected):
+    idx = decimation(n, max_points)
+    kept = np.arange(n)[idx]
+    if expected is None:
+        assert_allclose(kept, np.arange(n), rtol=0, atol=0)
+    elif expected == "300-endpoints":
+        assert kept.shape[0] <= 300 and kept[0] == 0 and kept[-1] == n - 1
+        assert np.all(np.diff(kept) > 0)
+    else:
+        assert kept.tolist() == expected
