@@ -26,8 +26,8 @@ def test_hub_backlog_then_live_frames_in_order() -> None:
     async def main() -> None:
         hub = Hub()
         hub.publish("f0")
-        backlog, early = hub.subscribe(limit=100)
-        assert backlog == ["f0"]
+        n_stored, backlog, early = hub.subscribe(limit=100)
+        assert (n_stored, backlog) == (0, ["f0"])
 
         def worker() -> None:
             for i in range(1, 50):
@@ -39,8 +39,10 @@ def test_hub_backlog_then_live_frames_in_order() -> None:
         got = await _drain(early)
         t.join()
         assert got == [f"f{i}" for i in range(1, 50)] + ["end"]
-        late_backlog, late = hub.subscribe(limit=1)  # after the end: backlog + end only
-        assert late_backlog == [f"f{i}" for i in range(50)]
+        hub.persisted(30)  # the store has the first 30: the hub lets them go
+        n_stored, late_backlog, late = hub.subscribe(limit=1)  # after the end: backlog + end
+        assert n_stored == 30 and late_backlog == [f"f{i}" for i in range(30, 50)]
+        assert hub.n_frames == 50
         assert await _drain(late) == ["end"]
 
     asyncio.run(main())
@@ -49,8 +51,8 @@ def test_hub_backlog_then_live_frames_in_order() -> None:
 def test_hub_drops_a_full_subscriber_without_blocking_others() -> None:
     async def main() -> None:
         hub = Hub()
-        _, slow = hub.subscribe(limit=3)
-        _, fast = hub.subscribe(limit=1000)
+        *_, slow = hub.subscribe(limit=3)
+        *_, fast = hub.subscribe(limit=1000)
         done = threading.Event()
 
         def worker() -> None:

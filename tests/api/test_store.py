@@ -22,8 +22,8 @@ def _make(store: Store, owner: str = "alice", at: float = 1.0) -> str:
     sid = new_id()
     store.create_session(
         sid, owner=owner, plant="catamaran", created_at=at,
-        request={"plant": "catamaran", "eta": 1.0}, convergence={"spectral_radius": 0.5},
-        jacobian=[[1.0, 2.0], [3.0, 4.0]],
+        summary={"request": {"plant": "catamaran", "eta": 1.0},
+                 "jacobian": [[1.0, 2.0], [3.0, 4.0]]},
     )
     return sid
 
@@ -39,14 +39,16 @@ def test_session_round_trip(store: Store) -> None:
     row = store.get_session(sid)
     assert row is not None
     assert (row.owner, row.status, row.reason, row.n_episodes) == ("alice", "queued", None, 0)
-    assert row.request == {"plant": "catamaran", "eta": 1.0}
-    assert row.jacobian == [[1.0, 2.0], [3.0, 4.0]]
+    assert row.summary == {"request": {"plant": "catamaran", "eta": 1.0},
+                           "jacobian": [[1.0, 2.0], [3.0, 4.0]]}
     eps = [EpisodeRow(i, 10.0 - i, {"Kp": [[float(i)]]}, f'{{"index":{i}}}') for i in range(3)]
     store.record_progress(sid, updated_at=2.0, episodes=eps, status="running",
-                          best=(2, 8.0, {"Kp": [[2.0]]}))
+                          best=(2, 8.0), summary={"gains": 2})
     row = store.get_session(sid)
     assert row is not None
     assert (row.status, row.n_episodes, row.best_cost, row.best_episode) == ("running", 3, 8.0, 2)
+    assert row.summary == {"gains": 2}
+    assert store.frames(sid, limit=2) == ['{"index":0}', '{"index":1}']
     assert store.episodes(sid) == [
         {"index": i, "cost": 10.0 - i, "gains": {"Kp": [[float(i)]]}} for i in range(3)
     ]
@@ -54,7 +56,7 @@ def test_session_round_trip(store: Store) -> None:
     store.finish_session(sid, status="converged", reason="done", updated_at=3.0,
                          episodes=[EpisodeRow(3, 1.0, {"Kp": [[3.0]]}, "{}")],
                          document={"id": sid, "status": "converged"},
-                         best_trajectory={"t": [0.0, 0.1]}, best=(3, 1.0, {"Kp": [[3.0]]}))
+                         best_trajectory={"t": [0.0, 0.1]}, best=(3, 1.0), summary={})
     row = store.get_session(sid)
     assert row is not None
     assert (row.status, row.reason, row.n_episodes, row.best_episode) == ("converged", "done", 4, 3)
@@ -79,7 +81,8 @@ def test_recovery_marks_unfinished_sessions_failed(tmp_path: Path) -> None:
     running, queued, done = _make(store), _make(store), _make(store)
     store.record_progress(running, updated_at=2.0, status="running")
     store.finish_session(done, status="max_episodes", reason="52 episodes", updated_at=2.0,
-                         episodes=[], document=None, best_trajectory=None, best=None)
+                         episodes=[], document=None, best_trajectory=None, best=None,
+                         summary={})
     store.close()
     store = Store(tmp_path / "db.sqlite3")  # a new server on the same data dir
     assert store.recover_interrupted(now=5.0, running_reason="r", queued_reason="q") == 2

@@ -67,29 +67,52 @@ class Hub:
     ``publish`` and ``close`` are called from the session's worker thread;
     ``subscribe`` and ``unsubscribe`` from an event loop. A subscriber gets the
     backlog and every later frame exactly once, in order.
+
+    Frames already committed to the store are let go (:meth:`persisted`): a
+    late subscriber reads those ``n_stored`` first frames from the store, then
+    the in-memory rest, so a long session does not hold all its frames twice.
     """
 
     def __init__(self) -> None:
         self._lock = threading.Lock()
         self._frames: list[str] = []
+        self._n_stored = 0
         self._subscribers: set[Subscriber] = set()
         self._end: str | None = None
 
     @property
     def n_frames(self) -> int:
         """How many episode frames were published."""
-        return len(self._frames)
+        return self._n_stored + len(self._frames)
 
-    def subscribe(self, limit: int) -> tuple[list[str], Subscriber]:
-        """Register a subscriber on the running loop; return the backlog and the subscriber."""
+    def subscribe(self, limit: int) -> tuple[int, list[str], Subscriber]:
+        """Register a subscriber on the running loop.
+
+        Returns
+        -------
+        n_stored : int
+            How many first frames to read from the store.
+        backlog : list of str
+            The frames after those, still in memory.
+        subscriber : Subscriber
+            Gets every later frame, then the end frame.
+        """
         sub = Subscriber(asyncio.get_running_loop(), limit)
         with self._lock:
-            backlog = list(self._frames)
+            n_stored, backlog = self._n_stored, list(self._frames)
             if self._end is not None:
                 sub._finish(self._end)
             else:
                 self._subscribers.add(sub)
-        return backlog, sub
+        return n_stored, backlog, sub
+
+    def persisted(self, n: int) -> None:
+        """The first ``n`` frames are committed to the store: stop holding them."""
+        with self._lock:
+            drop = min(n - self._n_stored, len(self._frames))
+            if drop > 0:
+                del self._frames[:drop]
+                self._n_stored += drop
 
     def unsubscribe(self, sub: Subscriber) -> None:
         """Forget a subscriber (idempotent)."""

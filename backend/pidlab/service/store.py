@@ -30,10 +30,7 @@ CREATE TABLE IF NOT EXISTS sessions (
     reason TEXT,
     created_at REAL NOT NULL,
     updated_at REAL NOT NULL,
-    request TEXT NOT NULL,
-    convergence TEXT NOT NULL,
-    jacobian TEXT NOT NULL,
-    best_gains TEXT,
+    summary TEXT NOT NULL,
     document TEXT,
     best_trajectory TEXT,
     n_episodes INTEGER NOT NULL DEFAULT 0,
@@ -107,12 +104,13 @@ class SessionSummary:
 
 @dataclass(frozen=True)
 class SessionRow(SessionSummary):
-    """Everything stored about a session except its episodes."""
+    """Everything stored about a session except its episodes.
 
-    request: dict[str, Any]
-    convergence: dict[str, Any]
-    jacobian: Any
-    best_gains: dict[str, Any] | None
+    ``summary`` is the core's session summary (request, convergence, best gains...)
+    as of the last write; ``document`` the final session document once it ended.
+    """
+
+    summary: dict[str, Any]
     document: dict[str, Any] | None
     has_best_trajectory: bool
 
@@ -254,25 +252,14 @@ class Store:
         owner: str,
         plant: Any,
         created_at: float,
-        request: dict[str, Any],
-        convergence: dict[str, Any],
-        jacobian: Any,
+        summary: dict[str, Any],
     ) -> None:
         """Insert a new session as ``queued``."""
         with self._write() as conn:
             conn.execute(
                 "INSERT INTO sessions (id, owner, plant, status, reason, created_at, updated_at,"
-                " request, convergence, jacobian) VALUES (?, ?, ?, 'queued', NULL, ?, ?, ?, ?, ?)",
-                (
-                    session_id,
-                    owner,
-                    _text(plant),
-                    created_at,
-                    created_at,
-                    _text(request),
-                    _text(convergence),
-                    _text(jacobian),
-                ),
+                " summary) VALUES (?, ?, ?, 'queued', NULL, ?, ?, ?)",
+                (session_id, owner, _text(plant), created_at, created_at, _text(summary)),
             )
 
     def record_progress(
@@ -282,9 +269,10 @@ class Store:
         updated_at: float,
         episodes: Sequence[EpisodeRow] = (),
         status: str | None = None,
-        best: tuple[int, float, dict[str, Any]] | None = None,
+        summary: dict[str, Any] | None = None,
+        best: tuple[int, float] | None = None,
     ) -> None:
-        """Append episodes and/or change the status, in one transaction."""
+        """Append episodes, update the summary and/or change the status, in one transaction."""
         with self._write() as conn:
             if episodes:
                 conn.executemany(
@@ -300,9 +288,12 @@ class Store:
             if status is not None:
                 sets.append("status = ?")
                 args.append(status)
+            if summary is not None:
+                sets.append("summary = ?")
+                args.append(_text(summary))
             if best is not None:
-                sets += ["best_episode = ?", "best_cost = ?", "best_gains = ?"]
-                args += [best[0], best[1], _text(best[2])]
+                sets += ["best_episode = ?", "best_cost = ?"]
+                args += [best[0], best[1]]
             conn.execute(f"UPDATE sessions SET {', '.join(sets)} WHERE id = ?", (*args, session_id))
 
     def finish_session(
@@ -315,7 +306,8 @@ class Store:
         episodes: Sequence[EpisodeRow],
         document: dict[str, Any] | None,
         best_trajectory: Any | None,
-        best: tuple[int, float, dict[str, Any]] | None,
+        summary: dict[str, Any],
+        best: tuple[int, float] | None,
     ) -> None:
         """Store the last episodes and the final document, and end the session, atomically."""
         doc_text = _text(document) if document is not None else None
@@ -329,12 +321,14 @@ class Store:
                 )
             sets = (
                 "status = ?, reason = ?, updated_at = ?, document = ?, best_trajectory = ?,"
-                " n_episodes = (SELECT COUNT(*) FROM episodes WHERE session_id = ?)"
+                " summary = ?, n_episodes = (SELECT COUNT(*) FROM episodes WHERE session_id = ?)"
             )
-            args: list[Any] = [status, reason, updated_at, doc_text, traj_text, session_id]
+            args: list[Any] = [
+                status, reason, updated_at, doc_text, traj_text, _text(summary), session_id
+            ]
             if best is not None:
-                sets += ", best_episode = ?, best_cost = ?, best_gains = ?"
-                args += [best[0], best[1], _text(best[2])]
+                sets += ", best_episode = ?, best_cost = ?"
+                args += [best[0], best[1]]
             conn.execute(f"UPDATE sessions SET {sets} WHERE id = ?", (*args, session_id))
 
     def recover_interrupted(self, *, now: float, running_reason: str, queued_reason: str) -> int:
@@ -356,7 +350,7 @@ class Store:
         """The stored session, or ``None``."""
         with self._read() as conn:
             row = conn.execute(
-                f"SELECT {_SUMMARY_COLUMNS}, request, convergence, jacobian, best_gains, document,"
+                f"SELECT {_SUMMARY_COLUMNS}, summary, document,"
                 " best_trajectory IS NOT NULL AS has_traj FROM sessions WHERE id = ?",
                 (session_id,),
             ).fetchone()
@@ -365,10 +359,7 @@ class Store:
         s = _summary(row)
         return SessionRow(
             **s.__dict__,
-            request=loads(row["request"]),
-            convergence=loads(row["convergence"]),
-            jacobian=loads(row["jacobian"]),
-            best_gains=loads(row["best_gains"]) if row["best_gains"] is not None else None,
+            summary=loads(row["summary"]),
             document=loads(row["document"]) if row["document"] is not None else None,
             has_best_trajectory=bool(row["has_traj"]),
         )
@@ -398,11 +389,12 @@ class Store:
             ).fetchall()
         return [{"index": r["idx"], "cost": r["cost"], "gains": loads(r["gains"])} for r in rows]
 
-    def frames(self, session_id: str) -> list[str]:
-        """The stored stream frames (JSON text), in episode order."""
+    def frames(self, session_id: str, limit: int = -1) -> list[str]:
+        """The stored stream frames (JSON text), in episode order (the first ``limit``)."""
         with self._read() as conn:
             rows = conn.execute(
-                "SELECT frame FROM episodes WHERE session_id = ? ORDER BY idx", (session_id,)
+                "SELECT frame FROM episodes WHERE session_id = ? ORDER BY idx LIMIT ?",
+                (session_id, limit),
             ).fetchall()
         return [str(r["frame"]) for r in rows]
 

@@ -1,0 +1,112 @@
+"""Wiring only: create the app, add middleware, include routers, mount the front end last."""
+
+from __future__ import annotations
+
+import logging
+import threading
+from collections.abc import AsyncIterator
+from contextlib import asynccontextmanager
+from pathlib import Path
+
+from fastapi import FastAPI
+from starlette.concurrency import run_in_threadpool
+from starlette.middleware.gzip import GZipMiddleware
+from starlette.responses import Response
+from starlette.staticfiles import StaticFiles
+
+import pidlab
+from pidlab.api import errors
+from pidlab.api.middleware import GateMiddleware
+from pidlab.api.responses import JSONResponse
+from pidlab.api.routes import (
+    access,
+    convergence,
+    health,
+    plants,
+    probes,
+    sessions,
+    simulations,
+    stream,
+    vendor,
+)
+from pidlab.core import jobs
+from pidlab.service.identity import Credentials
+from pidlab.service.limits import RateLimiter
+from pidlab.service.sessions import SessionManager
+from pidlab.service.settings import Settings
+from pidlab.service.store import Store
+
+log = logging.getLogger("pidlab")
+
+
+def frontend_dir() -> Path | None:
+    """The static front end: inside the installed wheel, else ``<repo>/frontend``."""
+    packaged = Path(pidlab.__file__).resolve().parent / "frontend"
+    if packaged.is_dir():
+        return packaged
+    repo = Path(__file__).resolve().parents[3] / "frontend"
+    return repo if repo.is_dir() else None
+
+
+class FrontendFiles(StaticFiles):
+    """Static files that browsers revalidate (ETag) on every load."""
+
+    def file_response(self, *args: object, **kwargs: object) -> Response:
+        response = super().file_response(*args, **kwargs)  # type: ignore[arg-type]
+        response.headers["Cache-Control"] = "no-cache"
+        return response
+
+
+def _warm_up() -> None:
+    try:
+        jobs.warmup()
+    except Exception:  # a failed warm-up only costs the first user some seconds
+        log.exception("engine warm-up failed")
+
+
+def create_app(settings: Settings | None = None) -> FastAPI:
+    """The pidlab application; ``settings`` default to the ``PIDLAB_*`` environment."""
+    settings = settings or Settings.from_env()
+    store = Store(settings.database_path)
+    manager = SessionManager(store, settings)
+    credentials = Credentials(store.secret(), settings.access_code, settings.instructor_code)
+
+    @asynccontextmanager
+    async def lifespan(app: FastAPI) -> AsyncIterator[None]:
+        threading.Thread(target=_warm_up, name="pidlab-warmup", daemon=True).start()
+        yield
+        await run_in_threadpool(manager.shutdown)
+        store.close()
+
+    app = FastAPI(
+        title="pidlab",
+        version=pidlab.__version__,
+        summary="Learn multivariable PID gains from a Jacobian experiment, compare with LQR.",
+        default_response_class=JSONResponse,
+        lifespan=lifespan,
+        docs_url="/docs",
+        redoc_url=None,
+    )
+    app.state.settings = settings
+    app.state.store = store
+    app.state.manager = manager
+    app.state.credentials = credentials
+    errors.install(app)
+    app.add_middleware(GateMiddleware, settings=settings, credentials=credentials,
+                       limiter=RateLimiter(settings.rate, settings.bucket_size))
+    app.add_middleware(GZipMiddleware, minimum_size=1024, compresslevel=6)
+    for module in (health, plants, probes, simulations, convergence, sessions, stream, access,
+                   vendor):
+        app.include_router(module.router)
+
+    @app.api_route("/api/{path:path}", methods=["GET", "POST", "PUT", "PATCH", "DELETE"],
+                   include_in_schema=False)
+    async def no_such_route(path: str) -> Response:
+        return errors.problem(404, f"no API route /api/{path}")
+
+    static = frontend_dir()
+    if static is not None:
+        app.mount("/", FrontendFiles(directory=static, html=True), name="frontend")
+    else:
+        log.warning("no front end found; serving the API only")
+    return app

@@ -1,0 +1,56 @@
+"""Turning stored things into response documents: timestamps, owners, request bodies."""
+
+from __future__ import annotations
+
+from datetime import datetime, timezone
+from typing import Any
+
+from pydantic import BaseModel
+
+from pidlab.service.identity import Credentials, Identity
+from pidlab.service.sessions import SessionView
+from pidlab.service.store import Store
+
+
+def iso(timestamp: float) -> str:
+    """UTC ISO 8601 with milliseconds, e.g. ``2024-05-01T12:00:00.123Z``."""
+    moment = datetime.fromtimestamp(timestamp, tz=timezone.utc)
+    return moment.isoformat(timespec="milliseconds").replace("+00:00", "Z")
+
+
+def to_core(body: BaseModel) -> dict[str, Any]:
+    """A validated request body as the plain dict the core takes (unset fields left out)."""
+    data = body.model_dump(exclude_none=True)
+    for holder in (data, data.get("probe") or {}):
+        scenario = holder.get("scenario")
+        if isinstance(scenario, dict):
+            scenario.pop("name", None)  # informational: the default scenario carries its name
+    return data
+
+
+def plant_label(spec: Any) -> str:
+    """The plant's id for listings: a catalog id, or ``state-space`` for a custom model."""
+    if isinstance(spec, str):
+        return spec
+    if isinstance(spec, dict):
+        if spec.get("type") == "state-space":
+            return "state-space"
+        return str(spec.get("id", "unknown"))
+    return "unknown"
+
+
+def owner_names(store: Store, credentials: Credentials, owners: list[str]) -> dict[str, str]:
+    """Display name of each owner: the name it chose, else its short label."""
+    names = store.display_names(owners)
+    return {o: names.get(o) or credentials.label(o) for o in set(owners)}
+
+
+def session_document(view: SessionView, viewer: Identity, owner: str) -> dict[str, Any]:
+    """``GET /api/sessions/{id}``: the core's document plus the service's fields."""
+    return {
+        **view.document,
+        "created_at": iso(view.created_at),
+        "updated_at": iso(view.updated_at),
+        "mine": view.owner == viewer.id,
+        "owner": owner,
+    }

@@ -1,0 +1,45 @@
+"""``/api/plants``: the catalog, one plant's document, and any plant spec described."""
+
+from __future__ import annotations
+
+from fastapi import APIRouter, Request
+from starlette.concurrency import run_in_threadpool
+from starlette.responses import Response
+
+from pidlab.api.errors import problem
+from pidlab.api.present import to_core
+from pidlab.api.responses import JSONResponse
+from pidlab.api.schemas import DescribeRequest, PlantDocument, PlantSummary, Problem
+from pidlab.core import catalog
+from pidlab.core.errors import PidlabError, UnknownPlantError
+
+router = APIRouter(prefix="/api/plants", tags=["plants"])
+
+
+@router.get("", response_model=list[PlantSummary])
+async def list_plants() -> Response:
+    """Every catalog plant: signals, sample time, linear or not."""
+    return JSONResponse(await run_in_threadpool(catalog.list_plants))
+
+
+@router.post("/describe", response_model=PlantDocument)
+async def describe(body: DescribeRequest) -> Response:
+    """The plant document of any plant spec, custom state-space models included."""
+    return JSONResponse(await run_in_threadpool(catalog.describe, to_core(body)["plant"]))
+
+
+@router.get("/{plant_id}", response_model=PlantDocument, responses={404: {"model": Problem}})
+async def get_plant(plant_id: str, request: Request) -> Response:
+    """One plant with its defaults, model and exact Jacobian (query string: its params)."""
+    params = dict(request.query_params) or None
+    try:
+        doc = await run_in_threadpool(catalog.describe_plant, plant_id, params)
+    except UnknownPlantError as err:
+        return problem(404, err.msg)
+    except PidlabError as err:
+        loc = list(err.loc[1:]) if err.loc[:1] == ("params",) else list(err.loc)
+        return JSONResponse(
+            {"detail": [{"loc": ["query", *loc], "msg": err.msg, "type": "value_error"}]},
+            status_code=422,
+        )
+    return JSONResponse(doc)

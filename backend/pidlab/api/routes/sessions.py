@@ -1,0 +1,233 @@
+"""``/api/sessions``: start, list, read, stop, delete and export learning sessions."""
+
+from __future__ import annotations
+
+import csv
+import io
+from typing import Annotated, Any, Literal
+
+from fastapi import APIRouter, Query
+from starlette.concurrency import run_in_threadpool
+from starlette.responses import Response
+
+from pidlab.api.deps import CredentialsDep, IdentityDep, ManagerDep
+from pidlab.api.errors import problem
+from pidlab.api.present import iso, owner_names, session_document, to_core
+from pidlab.api.responses import JSONResponse, RawJSONResponse, download
+from pidlab.api.schemas import (
+    Problem,
+    SessionCreated,
+    SessionDocument,
+    SessionListItem,
+    SessionRequest,
+)
+from pidlab.core import jobs
+from pidlab.encoding import dumps
+from pidlab.service.identity import Credentials, Identity
+from pidlab.service.sessions import SessionManager, SessionView
+from pidlab.service.store import Store
+
+router = APIRouter(prefix="/api/sessions", tags=["sessions"])
+
+MAX_LISTED = 1000
+_NOT_FOUND: dict[int | str, dict[str, Any]] = {404: {"model": Problem}}
+_NO_SUCH = "no session with this id"
+
+
+def _owner(store: Store, credentials: Credentials, owner: str) -> str:
+    return owner_names(store, credentials, [owner])[owner]
+
+
+def _document(manager: SessionManager, credentials: Credentials, identity: Identity,
+              session_id: str) -> tuple[SessionView, bytes] | None:
+    view = manager.view(session_id)
+    if view is None:
+        return None
+    doc = session_document(view, identity, _owner(manager.store, credentials, view.owner))
+    return view, dumps(doc)
+
+
+@router.post("", status_code=201, response_model=SessionCreated,
+             responses={429: {"model": Problem, "description": "a session limit was reached"}})
+async def create_session(body: SessionRequest, manager: ManagerDep,
+                         identity: IdentityDep) -> Response:
+    """Start a learning session; it is queued and runs in the background."""
+    run = await run_in_threadpool(jobs.prepare_session, to_core(body))
+    active = await run_in_threadpool(manager.submit, run, owner=identity.id)
+    return JSONResponse({"id": active.id, "status": active.status}, status_code=201)
+
+
+def _listing(manager: SessionManager, credentials: Credentials, identity: Identity,
+             everyone: bool, limit: int) -> list[dict[str, Any]]:
+    rows = manager.store.list_sessions(owner=None if everyone else identity.id, limit=limit)
+    names = owner_names(manager.store, credentials, [r.owner for r in rows])
+    items = []
+    for r in rows:
+        status, n_episodes, best_cost, updated = r.status, r.n_episodes, r.best_cost, r.updated_at
+        live = manager.overlay(r.id) if status in ("queued", "running") else None
+        if live is not None:
+            status, n_episodes, best_cost, updated = live
+        plant = r.plant if isinstance(r.plant, dict) else {"id": str(r.plant)}
+        items.append({
+            "id": r.id,
+            "status": status,
+            "reason": r.reason,
+            "plant": str(plant.get("id", "unknown")),
+            "plant_name": str(plant.get("name", "")),
+            "created_at": iso(r.created_at),
+            "updated_at": iso(updated),
+            "n_episodes": n_episodes,
+            "best_cost": best_cost,
+            "owner": names[r.owner],
+            "mine": r.owner == identity.id,
+        })
+    return items
+
+
+@router.get("", response_model=list[SessionListItem])
+async def list_sessions(
+    manager: ManagerDep,
+    credentials: CredentialsDep,
+    identity: IdentityDep,
+    all: Annotated[bool, Query(description="everyone's sessions, not only the caller's")] = False,
+    limit: Annotated[int, Query(ge=1, le=MAX_LISTED)] = 200,
+) -> Response:
+    """Saved sessions, newest first: the caller's, or with ``all=1`` everyone's."""
+    items = await run_in_threadpool(_listing, manager, credentials, identity, all, limit)
+    return JSONResponse(items)
+
+
+@router.get("/{session_id}", response_model=SessionDocument, responses=_NOT_FOUND)
+async def get_session(session_id: str, manager: ManagerDep, credentials: CredentialsDep,
+                      identity: IdentityDep) -> Response:
+    """The session document: episodes so far, best gains, convergence, comparison."""
+    found = await run_in_threadpool(_document, manager, credentials, identity, session_id)
+    if found is None:
+        return problem(404, _NO_SUCH)
+    return RawJSONResponse(found[1])
+
+
+@router.post("/{session_id}/stop", response_model=SessionDocument,
+             responses={**_NOT_FOUND, 403: {"model": Problem}})
+async def stop_session(session_id: str, manager: ManagerDep, credentials: CredentialsDep,
+                       identity: IdentityDep) -> Response:
+    """Stop a session between episodes (a queued one at once); its owner only."""
+    view = await run_in_threadpool(manager.view, session_id)
+    if view is None:
+        return problem(404, _NO_SUCH)
+    if view.owner != identity.id:
+        return problem(403, "only the person who started this session may stop it")
+    await run_in_threadpool(manager.stop, session_id)
+    found = await run_in_threadpool(_document, manager, credentials, identity, session_id)
+    if found is None:  # deleted meanwhile
+        return problem(404, _NO_SUCH)
+    return RawJSONResponse(found[1])
+
+
+@router.delete("/{session_id}", status_code=204, response_class=Response,
+               responses={**_NOT_FOUND, 403: {"model": Problem}})
+async def delete_session(session_id: str, manager: ManagerDep, identity: IdentityDep) -> Response:
+    """Delete a session and its episodes (its owner, or an instructor)."""
+    owner = await run_in_threadpool(manager.store.session_owner, session_id)
+    if owner is None:
+        return problem(404, _NO_SUCH)
+    if owner != identity.id and not identity.instructor:
+        return problem(403, "only the person who started this session (or an instructor) may "
+                            "delete it")
+    await run_in_threadpool(manager.delete, session_id)
+    return Response(status_code=204)
+
+
+def _gain_columns(episodes: list[dict[str, Any]]) -> list[tuple[str, int, int]]:
+    if not episodes:
+        return []
+    gains = episodes[0]["gains"]
+    return [(name, i, j) for name in ("Kp", "Ki", "Kd")
+            for i, row in enumerate(gains[name]) for j in range(len(row))]
+
+
+def episodes_csv(doc: dict[str, Any]) -> str:
+    """One row per episode: index, cost, then every gain as ``Kp[i][j]``."""
+    episodes = doc["episodes"]
+    columns = _gain_columns(episodes)
+    out = io.StringIO()
+    writer = csv.writer(out, lineterminator="\n")
+    writer.writerow(["index", "cost", *(f"{n}[{i}][{j}]" for n, i, j in columns)])
+    for ep in episodes:
+        g = ep["gains"]
+        writer.writerow([ep["index"], repr(float(ep["cost"])),
+                         *(repr(float(g[n][i][j])) for n, i, j in columns)])
+    return out.getvalue()
+
+
+def trajectory_csv(trajectory: dict[str, Any], outputs: list[str], inputs: list[str]) -> str:
+    """The full trajectory: ``t``, one ``y_<output>`` and one ``u_<input>`` column each."""
+    out = io.StringIO()
+    writer = csv.writer(out, lineterminator="\n")
+    writer.writerow(["t", *(f"y_{name}" for name in outputs), *(f"u_{name}" for name in inputs)])
+    for t, y, u in zip(trajectory["t"], trajectory["y"], trajectory["u"], strict=True):
+        writer.writerow([repr(float(t)), *(repr(float(v)) for v in y),
+                         *(repr(float(v)) for v in u)])
+    return out.getvalue()
+
+
+def _signal_names(view: SessionView, trajectory: dict[str, Any]) -> tuple[list[str], list[str]]:
+    plant = view.plant
+    outputs = list(plant.get("outputs") or [])
+    inputs = list(plant.get("inputs") or [])
+    q = len(trajectory["y"][0]) if trajectory["y"] else len(outputs)
+    p = len(trajectory["u"][0]) if trajectory["u"] else len(inputs)
+    if len(outputs) != q:
+        outputs = [f"y{i + 1}" for i in range(q)]
+    if len(inputs) != p:
+        inputs = [f"u{i + 1}" for i in range(p)]
+    return outputs, inputs
+
+
+def _export(manager: SessionManager, credentials: Credentials, identity: Identity,
+            session_id: str, fmt: str, what: str) -> Response:
+    view = manager.view(session_id)
+    if view is None:
+        return problem(404, _NO_SUCH)
+    stem = f"pidlab-session-{session_id[:8]}"
+    if fmt == "json":
+        doc = session_document(view, identity, _owner(manager.store, credentials, view.owner))
+        return download(dumps(doc, indent=True), f"{stem}.json", "application/json")
+    if what == "episodes":
+        return download(episodes_csv(view.document), f"{stem}-episodes.csv",
+                        "text/csv; charset=utf-8")
+    trajectory = manager.store.best_trajectory(session_id)
+    if trajectory is None:
+        if view.status in ("queued", "running"):
+            return problem(409, "the best episode's trajectory is saved when the session ends; "
+                                "export it then")
+        return problem(409, "this session has no saved trajectory (it ran no episode, or the "
+                            "server stopped before it ended)")
+    outputs, inputs = _signal_names(view, trajectory)
+    return download(trajectory_csv(trajectory, outputs, inputs), f"{stem}-best-trajectory.csv",
+                    "text/csv; charset=utf-8")
+
+
+@router.get(
+    "/{session_id}/export",
+    response_class=Response,
+    responses={
+        200: {"description": "the session document (JSON) or a CSV file, as an attachment",
+              "content": {"application/json": {}, "text/csv": {}}},
+        **_NOT_FOUND,
+        409: {"model": Problem, "description": "no trajectory to export yet"},
+    },
+)
+async def export_session(
+    session_id: str,
+    manager: ManagerDep,
+    credentials: CredentialsDep,
+    identity: IdentityDep,
+    format: Annotated[Literal["json", "csv"], Query()] = "json",
+    what: Annotated[Literal["episodes", "trajectory"], Query(
+        description="csv only: one row per episode, or the best episode's full trajectory")
+    ] = "episodes",
+) -> Response:
+    """Download the session: its document (JSON), its episodes or best trajectory (CSV)."""
+    return await run_in_threadpool(_export, manager, credentials, identity, session_id, format,
+                                   what)
