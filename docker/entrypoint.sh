@@ -39,14 +39,14 @@ prepare() {  # prepare VAR WARM_DIR FALLBACK
 }
 
 data=${PIDLAB_DATA_DIR:-/data}
-prepare NUMBA_CACHE_DIR "${PIDLAB_WARM_CACHE:-/opt/pidlab/numba-cache}" "$data/.cache/numba"
-prepare MPLCONFIGDIR /opt/pidlab/matplotlib "$data/.cache/matplotlib"
-
-if [ -n "${PIDLAB_DATA_DIR:-}" ] && ! usable "$PIDLAB_DATA_DIR"; then
-    log "error: PIDLAB_DATA_DIR=$PIDLAB_DATA_DIR is not writable by uid $(id -u)." \
+if ! usable "$data"; then
+    log "error: the data folder $data is not writable by uid $(id -u)." \
         "A host folder mounted there must be writable by uid 10001 (chown 10001:10001 DIR)," \
         "or use a named volume."
     exit 1
 fi
+prepare NUMBA_CACHE_DIR "${PIDLAB_WARM_CACHE:-/opt/pidlab/numba-cache}" "$data/.cache/numba"
+prepare MPLCONFIGDIR /opt/pidlab/matplotlib "$data/.cache/matplotlib"
+
 
 exec "$@"
