@@ -1,0 +1,1 @@
+"""API and service tests: real servers over HTTP and WebSocket."""
