@@ -15,7 +15,8 @@ What is checked, on the real image:
 * sessions survive a container restart with the same ``/data`` volume.
 
 Without podman the test fails (CI installs it: scripts/test.sh). Timings are written
-to ``artifacts/container_image.json``.
+to ``artifacts/container_image.json``, the build log to
+``artifacts/container_build.log``.
 
 Environment knobs: ``PIDLAB_TEST_BASE_IMAGE`` (default the local Debian base),
 ``PIDLAB_TEST_IMAGE`` (tag to build), ``PIDLAB_TEST_KEEP_IMAGE=0`` to remove the
@@ -53,6 +54,7 @@ CA_BUNDLE = Path("/etc/ssl/certs/ca-certificates.crt")
 PODMAN = ["podman", "--runtime", "runc"]
 ULIMITS = ["--ulimit", "nofile=1024:1024", "--ulimit", "nproc=1024:1024"]
 ARTIFACT = REPO / "artifacts" / "container_image.json"
+BUILD_LOG = REPO / "artifacts" / "container_build.log"
 
 BUILD_TIMEOUT = 1500.0  # cold build: apt python3 + pip wheels + numba warm-up
 HEALTH_TIMEOUT = 90.0
@@ -72,10 +74,10 @@ def _run(
     args: list[str], *, timeout: float = 120.0, check: bool = True, **kw: object
 ) -> subprocess.CompletedProcess[str]:
     """Run a command, capture its output, and fail the test with that output."""
+    kw.setdefault("stdin", subprocess.DEVNULL)
     try:
         proc = subprocess.run(
             args,
-            stdin=subprocess.DEVNULL,
             capture_output=True,
             text=True,
             timeout=timeout,
@@ -172,9 +174,16 @@ def image(podman: None) -> Iterator[str]:
     ]
     if CA_BUNDLE.is_file():
         build += ["--secret", f"id=ca,src={CA_BUNDLE}"]
+    BUILD_LOG.parent.mkdir(parents=True, exist_ok=True)
     start = time.monotonic()
-    proc = _run([*build, str(REPO)], timeout=BUILD_TIMEOUT, cwd=REPO)
+    proc = _run([*build, str(REPO)], timeout=BUILD_TIMEOUT, cwd=REPO, check=False)
     _record("build_seconds", time.monotonic() - start)
+    BUILD_LOG.write_text(proc.stdout + proc.stderr)
+    if proc.returncode != 0:
+        pytest.fail(
+            f"podman build failed (exit {proc.returncode}), full log in {BUILD_LOG}:\n"
+            f"{_tail(proc.stdout + proc.stderr)}"
+        )
     cached = proc.stdout.count("Using cache")
     _record("build_steps_from_cache", str(cached))
     yield IMAGE
