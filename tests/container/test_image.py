@@ -275,9 +275,7 @@ class Lab:
             except httpx.TransportError as exc:
                 last = repr(exc)
             time.sleep(0.25)
-        pytest.fail(
-            f"{ctr.name} not healthy after {HEALTH_TIMEOUT:.0f} s ({last}):\n{_tail(ctr.logs())}"
-        )
+        pytest.fail(f"{ctr.name} not healthy after {HEALTH_TIMEOUT:.0f} s ({last}):\n{_tail(ctr.logs())}")
 
 
 @pytest.fixture(scope="module")
@@ -417,9 +415,7 @@ def test_first_session_uses_build_time_cache(first: Container, session: dict) ->
     )
 
 
-def test_sessions_survive_restart(
-    lab: Lab, first: Container, session: dict, client: httpx.Client
-) -> None:
+def test_sessions_survive_restart(lab: Lab, first: Container, session: dict, client: httpx.Client) -> None:
     sid = session["id"]
     first.remove()
     second, seconds = lab.start()
