@@ -1,0 +1,87 @@
+"""The finite-only JSON encoder: NaN and infinity are refused wherever they hide."""
+
+from __future__ import annotations
+
+import json
+import math
+
+import numpy as np
+import pytest
+
+from pidlab.encoding import NonFiniteError, dumps, loads
+
+BAD = [float("nan"), float("inf"), -float("inf")]
+
+
+@pytest.mark.parametrize("bad", BAD, ids=["nan", "inf", "-inf"])
+@pytest.mark.parametrize(
+    "wrap",
+    [
+        lambda x: x,
+        lambda x: [1.0, x],
+        lambda x: [[1.0, 2.0], [3.0, x]],
+        lambda x: {"a": {"b": [0, {"c": x}]}},
+        lambda x: (1.0, x),
+        lambda x: ["text", x],
+        lambda x: np.array([1.0, x]),
+        lambda x: np.array([[1.0, 2.0], [x, 3.0]])[:, ::-1],
+        lambda x: {"trace": {"y": np.array([[0.0, x]])}},
+        lambda x: [np.array([1.0, 2.0]), np.array([x, 0.0])],
+        lambda x: np.float64(x),
+        lambda x: [np.float32(x)],
+        lambda x: {"v": np.float32(x)},
+        lambda x: np.array([1.0, x], dtype=np.float32),
+    ],
+    ids=["scalar", "list", "nested-list", "nested-dict", "tuple", "mixed-list", "array",
+         "non-contiguous-array", "array-in-dict", "list-of-arrays", "np.float64", "np.float32-in-list",
+         "np.float32-in-dict", "float32-array"],
+)
+def test_non_finite_is_refused(wrap, bad):
+    with pytest.raises(NonFiniteError):
+        dumps(wrap(bad))
+
+
+def test_non_finite_error_is_a_value_error_naming_the_place():
+    with pytest.raises(ValueError, match=r"\.a\.b"):
+        dumps({"a": {"b": [1.0, float("nan")]}})
+
+
+@pytest.mark.parametrize(
+    "array",
+    [
+        np.arange(12.0).reshape(3, 4)[:, ::2],
+        np.arange(12.0).reshape(3, 4).T,
+        np.arange(10.0)[::3],
+        np.asfortranarray(np.arange(6.0).reshape(2, 3)),
+        np.arange(6, dtype=np.int64).reshape(3, 2)[::-1],
+    ],
+    ids=["column-slice", "transpose", "strided", "fortran", "reversed-int"],
+)
+def test_non_contiguous_arrays_serialise_as_their_values(array):
+    assert json.loads(dumps({"a": array})) == {"a": array.tolist()}
+
+
+def test_numpy_scalars_and_plain_values():
+    doc = {"f": np.float64(1.5), "f32": np.float32(0.25), "i": np.int64(3), "b": True, "n": None,
+           "s": "x", "big": 1e300, "tiny": 5e-324, 1: "non-string key"}
+    assert json.loads(dumps(doc)) == {"f": 1.5, "f32": 0.25, "i": 3, "b": True, "n": None, "s": "x",
+                                      "big": 1e300, "tiny": 5e-324, "1": "non-string key"}
+
+
+def test_floats_round_trip_exactly():
+    values = [math.pi, 1 / 3, 2.0**-1074, 1.7976931348623157e308, -0.0, 8.3e-5]
+    assert loads(dumps(values)) == values
+    arr = np.random.default_rng(0).standard_normal((5, 3))
+    np.testing.assert_array_equal(np.array(loads(dumps(arr))), arr)
+
+
+def test_indent_is_still_the_same_json():
+    doc = {"a": [1.0, 2.0], "b": {"c": np.array([3.0])}}
+    assert json.loads(dumps(doc, indent=True)) == json.loads(dumps(doc))
+    assert b"\n" in dumps(doc, indent=True)
+
+
+@pytest.mark.parametrize("text", ["NaN", "[Infinity]", '{"a": -Infinity}'])
+def test_loads_refuses_non_finite_literals(text):
+    with pytest.raises(ValueError):
+        loads(text)
