@@ -99,6 +99,8 @@ def make_controller(plant: Plant, spec: dict[str, Any] | None) -> Controller:
     them it is the plant's reference LQR. Optional ``u_min``/``u_max``
     (per input) saturate the command, with ``anti_windup`` (default true) for the PID.
     """
+    if spec is not None and not isinstance(spec, dict):
+        raise ParameterError("the controller must be an object with a 'type'", ())
     spec = dict(plant.defaults()["lqr"] if spec is None else spec)
     kind = spec.get("type")
     if kind not in CONTROLLER_TYPES:

@@ -29,6 +29,8 @@ MAX_SESSION_SAMPLES = 20_000_000  # episodes × samples per episode
 
 
 def _plant(body: dict[str, Any]) -> Plant:
+    if not isinstance(body, dict):
+        raise ParameterError("the body must be a JSON object", ())
     if body.get("plant") is None:
         raise ParameterError("plant is required: a catalog id such as 'catamaran'", ("plant",))
     try:

@@ -10,7 +10,7 @@ import numpy as np
 from pidlab.core.controllers import make_controller
 from pidlab.core.errors import ParameterError
 from pidlab.core.plants.base import Plant, as_vector
-from pidlab.core.scenario import Disturbance, Scenario
+from pidlab.core.scenario import Disturbance, Scenario, _number
 from pidlab.core.simulate import simulate
 
 PROBE_METHODS = ("one-step", "least-squares")
@@ -84,8 +84,8 @@ def make_plan(plant: Plant, spec: dict[str, Any]) -> ProbePlan:
         j = int(np.nonzero(delta_u == 0)[0][0])
         raise ParameterError(f"delta_u[{j}] is zero: every input needs a non-zero probe step",
                              ("delta_u", j))
-    settle_time = float(get("settle_time", d["settle_time"]))
-    spacing = float(get("spacing", d["spacing"]))
+    settle_time = _number(get("settle_time", d["settle_time"]), "settle_time")
+    spacing = _number(get("spacing", d["spacing"]), "spacing")
     if not np.isfinite(settle_time) or settle_time < 0:
         raise ParameterError("settle_time must be a non-negative number of seconds", ("settle_time",))
     if not np.isfinite(spacing) or spacing < 2 * plant.dt:

@@ -54,7 +54,7 @@ class StateSpacePlant(Plant):
         dt_raw = spec.get("dt")
         if dt_raw is None:
             raise ParameterError("dt (the sample time in seconds) is required", ("dt",))
-        dt = float(dt_raw)
+        dt = float(dt_raw) if isinstance(dt_raw, (int, float)) and not isinstance(dt_raw, bool) else np.nan
         if not np.isfinite(dt) or dt <= 0:
             raise ParameterError(f"dt must be a positive number of seconds, got {dt_raw}", ("dt",))
         domain = spec.get("domain", "continuous")
