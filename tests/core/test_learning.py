@@ -290,3 +290,38 @@ def test_max_episodes_bounds_the_run():
     run = jobs.prepare_session(paper_session_body(max_episodes=2))
     assert len(list(run)) == 2
     assert run.status == "max_episodes"
+
+
+def test_divergence_in_the_first_episode_keeps_the_initial_gains():
+    # η = 1e6 makes the first few updates huge: the loop blows up within episode 1.
+    doc = cli.run_spec({"kind": "session", **paper_session_body(eta=1e6)})
+    assert doc["status"] == "diverged"
+    assert doc["episodes"] == []
+    assert "episode 1:" in doc["reason"] and "kept the initial gains" in doc["reason"]
+    assert doc["best_episode"] is None and doc["best_cost"] is None
+    assert doc["gains"] == {"Kp": [[0.0, 0.0]] * 2, "Ki": [[0.0, 0.0]] * 2, "Kd": [[0.0, 0.0]] * 2}
+    encoding.dumps(doc)
+
+
+def test_noisy_sessions_are_reproducible_per_seed():
+    def costs(seed):
+        body = paper_session_body(max_episodes=5)
+        body["scenario"] = {**body["scenario"], "noise_std": [1e-3, 1e-2], "seed": seed}
+        return [r.cost for r in jobs.prepare_session(body)]
+
+    first = costs(11)
+    assert first == costs(11)
+    assert first != costs(12)
+
+
+def test_an_internal_error_ends_the_session_as_failed(monkeypatch):
+    from pidlab.core import learning
+
+    def broken(*args, **kwargs):
+        raise RuntimeError("engine exploded")
+
+    run = jobs.prepare_session(paper_session_body())
+    monkeypatch.setattr(learning, "simulate", broken)
+    assert list(run) == []  # the exception does not escape the iteration
+    assert run.status == "failed"
+    assert "engine exploded" in run.reason

@@ -59,10 +59,13 @@ def test_paper_probe_outputs_after_each_pulse(paper_probe):
 
 
 def test_paper_probe_reproduces_eq33(paper_probe):
-    # 4e-6 absolute is 0.0004 in the paper's 1e-2 units: eq. 33's 4-decimal rounding is
-    # 5e-7, the rest is the probe measuring y(t+dt) − y(t) while the plant still drifts
-    # towards its steady state and the pitch column still rings from the first pulse.
+    # 4e-6 absolute is 0.0004 in the paper's 1e-2 units. Three entries agree to 7e-7
+    # (eq. 33's 4-decimal rounding is 5e-7); Ĵ_22 is 0.03718e-2 here against the printed
+    # 0.0369e-2 (2.8e-6 apart), the same ~1e-4 gap as in the printed pitch after Δu2
+    # (0.1165 vs 0.11661 here) divided by Δu2 = 30°. 4e-6 keeps that with some margin.
     assert_allclose(paper_probe["jacobian"], J_EQ33, atol=4e-6, rtol=0)
+    mask = np.array([[True, True], [True, False]])
+    assert_allclose(np.asarray(paper_probe["jacobian"])[mask], J_EQ33[mask], atol=1e-6, rtol=0)
     assert_allclose(paper_probe["true_jacobian"], CBD, rtol=1e-10)
     rel = np.linalg.norm(np.asarray(paper_probe["jacobian"]) - CBD) / np.linalg.norm(CBD)
     assert_allclose(paper_probe["relative_error"], rel, rtol=1e-12)
