@@ -194,9 +194,11 @@ def test_spectral_radius_below_one_exactly_inside_the_eta_range(est, fraction):
 
 def test_paper_session_reports_its_convergence(paper_run):
     run, _, outcome = paper_run
-    expected = convergence(CAT_J, J_EQ33, 1.0)
-    assert_allclose(outcome["convergence"]["spectral_radius"], expected["spectral_radius"], rtol=1e-9)
-    assert_allclose(outcome["convergence"]["eta_max"], expected["eta_max"], rtol=1e-6)
+    m = CAT_J @ J_EQ33.T
+    rho = np.max(np.abs(np.linalg.eigvals(np.eye(2) - m)))
+    mu = np.linalg.eigvals(m)
+    assert_allclose(outcome["convergence"]["spectral_radius"], rho, rtol=1e-12)
+    assert_allclose(outcome["convergence"]["eta_max"], np.min(2 * mu.real / np.abs(mu) ** 2), rtol=1e-6)
     # eq. 33 has the right signs: η = 1 is far inside the range (J Ĵᵀ ~ 1e-7).
     assert outcome["convergence"]["eta_max"] > 1e6
 
