@@ -32,8 +32,8 @@ RUN set -eu; \
     fi; \
     python3 -c 'import sys; assert sys.version_info >= (3, 10), sys.version'; \
     if command -v useradd >/dev/null 2>&1; then \
-        groupadd --system --gid 10001 pidlab; \
-        useradd --system --uid 10001 --gid 10001 --home-dir /home/pidlab --create-home \
+        groupadd --gid 10001 pidlab; \
+        useradd --no-log-init --uid 10001 --gid 10001 --home-dir /home/pidlab --create-home \
             --shell /usr/sbin/nologin pidlab; \
     else \
         addgroup -S -g 10001 pidlab; \

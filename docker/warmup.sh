@@ -9,8 +9,7 @@ export PIDLAB_DATA_DIR="$work/data"   # keep anything a job might store out of t
 echo '{"kind": "probe", "plant": "catamaran"}' > "$work/probe.json"
 echo '{"kind": "simulation", "plant": "catamaran"}' > "$work/simulation.json"
 echo '{"kind": "session", "plant": "catamaran", "max_episodes": 2}' > "$work/session.json"
-echo '{"kind": "session", "plant": "quadruple-tank", "max_episodes": 2}' > "$work/tank.json"
-for job in probe simulation session tank; do
+for job in probe simulation session; do
     start=$(date +%s)
     pidlab run "$work/$job.json" --out "$work/$job.out.json"
     echo "warmup: $job took $(( $(date +%s) - start )) s" >&2
