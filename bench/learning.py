@@ -56,11 +56,15 @@ def numpy_reference_session(
     amplitude: float = 5.0,
     control_start: float = 5.0,
     jacobian: np.ndarray = JACOBIAN_EQ33,
+    weights: tuple[np.ndarray, np.ndarray, np.ndarray] = (W_P, W_I, W_D),
+    eta: float = ETA,
 ) -> tuple[list[float], np.ndarray, np.ndarray, np.ndarray]:
     """Learn matrix PD(I) gains on paper-wave with plain numpy, one sample at a time.
 
-    Returns the episode costs and the final Kp, Ki, Kd (each (2, 2)).
+    ``weights`` are the diagonals of W_P, W_I, W_D. Returns the episode costs and the
+    final Kp, Ki, Kd (each (2, 2)).
     """
+    w_p, w_i, w_d = weights
     phi, gamma = zoh(A, B, DT)
     w = paper_wave(amplitude)
     k_on = int(round(control_start / DT))
@@ -77,10 +81,10 @@ def numpy_reference_session(
                 ei = (ei_prev if k > k_on else np.zeros(2)) + e * DT
                 ed = (e - e_prev) / DT
                 if k > k_on:
-                    cost += 0.5 * (e @ (W_P * e) + ei @ (W_I * ei) + ed @ (W_D * ed))
-                    kp = kp + ETA * np.outer(jt @ (W_P * e), e_prev)
-                    ki = ki + ETA * np.outer(jt @ (W_I * ei), ei_prev)
-                    kd = kd + ETA * np.outer(jt @ (W_D * ed), ed_prev)
+                    cost += 0.5 * (e @ (w_p * e) + ei @ (w_i * ei) + ed @ (w_d * ed))
+                    kp = kp + eta * np.outer(jt @ (w_p * e), e_prev)
+                    ki = ki + eta * np.outer(jt @ (w_i * ei), ei_prev)
+                    kd = kd + eta * np.outer(jt @ (w_d * ed), ed_prev)
                 u = kp @ e + ki @ ei + kd @ ed
             else:
                 ei, ed = np.zeros(2), (e - e_prev) / DT if k else np.zeros(2)

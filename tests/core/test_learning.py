@@ -64,13 +64,9 @@ def test_learning_equals_the_numpy_reference(bench, case):
     assert np.abs(kp).max() > 1.0  # the gains did move: the comparison is not of zeros
 
 
-def test_learning_with_integral_weight_equals_the_numpy_reference(bench, monkeypatch):
-    # numpy_reference_session reads the weights from its module globals W_P, W_I, W_D
-    # (its signature has no weight argument; a ``weights=`` parameter would be cleaner).
-    # The module is loaded fresh for this test, so patching its W_I affects nothing else.
+def test_learning_with_integral_weight_equals_the_numpy_reference(bench):
     w_i = np.array([50.0, 2000.0])
-    monkeypatch.setattr(bench, "W_I", w_i)
-    costs, kp, ki, kd = bench.numpy_reference_session(10)
+    costs, kp, ki, kd = bench.numpy_reference_session(10, weights=(bench.W_P, w_i, bench.W_D))
     body = paper_session_body(max_episodes=10)
     body["weights"] = {**body["weights"], "W_I": w_i.tolist()}
     records = list(jobs.prepare_session(body))
