@@ -90,6 +90,8 @@ class Settings:
         for name in ("PORT", "MAX_RUNNING", "MAX_QUEUED", "MAX_PER_USER"):
             if (raw := get(name)) is not None:
                 values[name.lower()] = _parse_int(f"PIDLAB_{name}", raw)
+        if (raw := get("STREAM_QUEUE")) is not None:  # tuning: frames a reader may lag
+            values["stream_queue_frames"] = _parse_int("PIDLAB_STREAM_QUEUE", raw)
         for name in ("RATE", "BURST"):
             if (raw := get(name)) is not None:
                 values[name.lower()] = _parse_float(f"PIDLAB_{name}", raw)
