@@ -6,7 +6,6 @@ import json
 from http.cookies import SimpleCookie
 from typing import Any
 
-import orjson
 from starlette.datastructures import Headers, MutableHeaders
 from starlette.types import ASGIApp, Message, Receive, Scope, Send
 
@@ -77,19 +76,18 @@ async def _send_json(send: Send, status: int, content: Any,
 def _json_problem(body: bytes) -> str | None:
     """Why ``body`` is not JSON the API can read, or ``None`` if it is fine.
 
-    orjson is strict; a body it refuses that Python's parser still reads holds
-    NaN, Infinity or an overflowing number, which the schema reports field by
-    field, so that one is let through.
+    This is the parser the routes use (Python's), so whatever passes here parses
+    there: junk, bad UTF-8 and nesting too deep for it end here as 422 instead of
+    FastAPI's 400. NaN, Infinity and overflowing numbers do parse; the schema then
+    refuses them field by field.
     """
     try:
-        orjson.loads(body)
-        return None
-    except orjson.JSONDecodeError as strict_error:
-        try:
-            json.loads(body)
-        except Exception:
-            return f"the request body is not valid JSON: {strict_error}"
-        return None
+        json.loads(body)
+    except ValueError as exc:  # JSONDecodeError and UnicodeDecodeError
+        return f"the request body is not valid JSON: {exc}"
+    except RecursionError:
+        return "the request body is not valid JSON: it is nested too deeply"
+    return None
 
 
 class GateMiddleware:
