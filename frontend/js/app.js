@@ -2,14 +2,14 @@
 
 import { api } from "./api.js";
 import { $, $$ } from "./dom.js";
-import { retheme } from "./plots.js";
+import { retheme, livePlots } from "./plots.js";
 import { store } from "./store.js";
 import { ensureAccess, initIdentity } from "./views/access.js";
 import { initPlant, loadPlant, selectSpec } from "./views/plant.js";
 import { initScenario, fillScenario } from "./views/scenario.js";
 import { initProbe, setJacobian } from "./views/probe.js";
 import { initLearning, fillLearning } from "./views/learning.js";
-import { initSession, startLearning, stopLearning, openDocument, reset } from "./views/session.js";
+import { initSession, startLearning, stopLearning, openDocument, reset, drawTimes, streamOpen } from "./views/session.js";
 import { initHistory, refreshHistory } from "./views/history.js";
 import { initInstructor, showInstructor } from "./views/instructor.js";
 
@@ -118,6 +118,7 @@ async function openSession(id) {
 /* ------------------------------------------------------------------ start */
 
 async function main() {
+  performance.mark("pidlab:start");
   initTheme();
   initTabs();
   if (!window.Plotly) banner("Plotly did not load from /vendor/plotly.min.js; plots are unavailable.");
@@ -134,6 +135,7 @@ async function main() {
   initSession({ onFinished: () => {} });
   initHistory({ open: openSession });
   initInstructor({ open: openSession });
+  performance.mark("pidlab:access");
   try {
     await initPlant();
     const first = $("[data-plant-select]").value;
@@ -142,9 +144,10 @@ async function main() {
     banner(`Could not load the plants: ${err.message}`);
   }
   document.documentElement.dataset.ready = "true";
+  performance.mark("pidlab:ready");
 }
 
 main();
 
 // For debugging in the console and for browser tests (no behaviour depends on it).
-window.pidlab = { store };
+window.pidlab = { store, livePlots, drawTimes, streamOpen };

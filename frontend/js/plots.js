@@ -51,22 +51,12 @@ function baseLayout(t, extra = {}) {
   };
 }
 
-function emptyNote(t, text) {
-  return [{
-    text, xref: "paper", yref: "paper", x: 0.5, y: 0.5, showarrow: false,
-    font: { color: t.muted, size: 12 },
-  }];
-}
-
-/** A plot with nothing to show yet: no axes, one line of text. */
+/**
+ * A plot with nothing to show yet. It is drawn without Plotly (a line of text from CSS), so an
+ * empty page costs no plotting time at load.
+ */
 function emptyFigure(t, text) {
-  return {
-    data: [],
-    layout: baseLayout(t, {
-      xaxis: { visible: false }, yaxis: { visible: false }, showlegend: false,
-      annotations: emptyNote(t, text),
-    }),
-  };
+  return { empty: text };
 }
 
 const CONFIG = {
@@ -80,16 +70,23 @@ const live = new Map();
 
 /** Draw (or redraw, diffing with Plotly.react) `build(theme) -> {data, layout}` into `el`. */
 export function show(el, build) {
+  const fig = build(theme());
+  if (fig.empty !== undefined) {
+    if (live.has(el)) purge(el);
+    el.dataset.empty = fig.empty;
+    return;
+  }
   if (!P()) return;
+  delete el.dataset.empty;
   live.set(el, build);
-  const { data, layout } = build(theme());
-  P().react(el, data, layout, { ...CONFIG, toImageButtonOptions: { filename: el.dataset.plot || "plot", scale: 2 } });
+  P().react(el, fig.data, fig.layout, { ...CONFIG, toImageButtonOptions: { filename: el.dataset.plot || "plot", scale: 2 } });
 }
 
 /** Free a plot's Plotly state and listeners (call before dropping or reusing its element). */
 export function purge(el) {
-  live.delete(el);
-  if (P() && el) P().purge(el);
+  if (!el) return;
+  const had = live.delete(el);
+  if (P() && (had || el.classList.contains("js-plotly-plot"))) P().purge(el);
 }
 
 /** Rebuild every plot on the page with the current theme colours. */

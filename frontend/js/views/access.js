@@ -41,7 +41,9 @@ function askForCode() {
         pending = null;
         resolve();
       } catch (err) {
-        const msg = err instanceof ApiError && err.status === 401 ? "That code is not right. Ask your instructor for the class code." : err.message;
+        const msg = err instanceof ApiError && err.status === 401
+          ? "That is not the access code. Ask your instructor for the class code."
+          : err.message;
         showFieldError(input, msg);
         input.select();
       }

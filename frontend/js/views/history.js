@@ -62,7 +62,7 @@ export async function refreshHistory() {
       { dataset: { sessionId: it.id } },
       h("td", {}, check),
       h("td", {}, created),
-      h("td", {}, plantName(it.plant)),
+      h("td", {}, it.plant_name || plantName(it.plant)),
       h("td", {}, statusBadge(it.status)),
       h("td", { class: "num" }, it.n_episodes ?? "—"),
       h("td", { class: "num" }, fmt(it.best_cost)),

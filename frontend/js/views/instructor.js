@@ -15,13 +15,18 @@ export function initInstructor({ open }) {
   $("[data-instructor-refresh]").addEventListener("click", refreshInstructor);
 }
 
-/** Show the sign-in form or the list, depending on the caller's role. */
+/**
+ * Everyone's sessions are listed for anyone (`?all=1`); deleting someone else's needs the
+ * instructor credential, so the sign-in form shows until the caller holds it.
+ */
 export async function showInstructor() {
   const me = store.get("me") || {};
   $("[data-instructor-login]").hidden = Boolean(me.instructor);
-  $("[data-instructor-panel]").hidden = !me.instructor;
-  if (me.instructor) await refreshInstructor();
-  else $("#instructor-code").focus();
+  $("[data-instructor-panel]").hidden = false;
+  $("[data-instructor-role]").textContent = me.instructor
+    ? "Signed in as instructor: you may delete any session."
+    : "You may open anyone’s session; sign in with the instructor code to delete other people’s.";
+  await refreshInstructor();
 }
 
 async function signIn(ev) {
@@ -39,10 +44,17 @@ async function signIn(ev) {
     store.set("me", await api.me());
     await showInstructor();
   } catch (err) {
-    const msg = err instanceof ApiError && err.status === 401 ? "That instructor code is not right." : err.message;
+    const msg = err instanceof ApiError && err.status === 401 ? sentence(err.message, "That instructor code is not right.") : err.message;
     showFieldError(input, msg);
     input.focus();
   }
+}
+
+/** The server's words as a sentence ("that is not the code" → "That is not the code."). */
+function sentence(text, fallback) {
+  if (!text) return fallback;
+  const t = text.trim();
+  return t.charAt(0).toUpperCase() + t.slice(1) + (/[.!?]$/.test(t) ? "" : ".");
 }
 
 export async function refreshInstructor() {
@@ -52,10 +64,6 @@ export async function refreshInstructor() {
   try {
     items = await api.sessions(true);
   } catch (err) {
-    if (err instanceof ApiError && (err.status === 401 || err.status === 403)) {
-      store.set("me", { ...(store.get("me") || {}), instructor: false });
-      await showInstructor();
-    }
     errorLine().textContent = err.message;
     return;
   }
@@ -70,7 +78,7 @@ export async function refreshInstructor() {
       { dataset: { sessionId: it.id } },
       h("td", {}, who, it.mine ? h("span", { class: "muted small" }, " (you)") : null),
       h("td", {}, fmtTime(it.created_at)),
-      h("td", {}, plantName(it.plant)),
+      h("td", {}, it.plant_name || plantName(it.plant)),
       h("td", {}, statusBadge(it.status)),
       h("td", { class: "num" }, it.n_episodes ?? "—"),
       h("td", { class: "num" }, fmt(it.best_cost)),
@@ -79,12 +87,12 @@ export async function refreshInstructor() {
         { class: "row-actions" },
         h("button", { type: "button", class: "btn tiny", attrs: { "aria-label": `Open ${who}'s session` }, on: { click: () => onOpen(it.id) } }, "Open"),
         h("a", { class: "btn tiny ghost", href: api.exportUrl(it.id, "json"), download: `pidlab-${it.id}.json` }, "JSON"),
-        h("button", {
+        (store.get("me") || {}).instructor || it.mine ? h("button", {
           type: "button",
           class: "btn tiny danger-ghost",
           attrs: { "aria-label": `Delete ${who}'s session` },
           on: { click: (ev) => remove(it.id, ev.currentTarget) },
-        }, "Delete"),
+        }, "Delete") : null,
       ),
     );
   });

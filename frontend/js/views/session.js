@@ -34,7 +34,6 @@ function blank(plant) {
     stream: null,
     poll: null,
     dirty: { cost: true, traj: true },
-    gen: 0,
   };
 }
 
@@ -53,7 +52,6 @@ export function initSession({ onFinished } = {}) {
   finishedHook = onFinished || (() => {});
 }
 let finishedHook = () => {};
-let gen = 0;
 
 /** Drop the current session from the Lab: close its socket, stop polling, purge its plots. */
 export function reset(plant = store.get("plant")) {
@@ -63,7 +61,6 @@ export function reset(plant = store.get("plant")) {
   }
   for (const el of Object.values(plotEls())) purge(el);
   cur = blank(plant);
-  cur.gen = ++gen;
   store.set("session", null);
   store.set("running", false);
   setStatus("");
@@ -76,7 +73,7 @@ export function reset(plant = store.get("plant")) {
   $("[data-results-note]").textContent = "The comparison appears when a session ends. Lower is better for every metric.";
   if (plant) {
     cur.dirty = { cost: true, traj: true };
-    draw();
+    redraw();
   }
 }
 
@@ -164,8 +161,13 @@ function connect(s) {
       if (f.reason) setText("[data-reason]", f.reason);
       finish(s);
     },
-    onClose: ({ ended }) => {
+    onClose: ({ ended, code }) => {
       if (s !== cur || ended) return;
+      if (code === 1013 && (s.reconnects = (s.reconnects || 0) + 1) <= 5) {
+        // The server dropped us for reading too slowly; reconnecting replays the episodes so far.
+        setTimeout(() => s === cur && connect(s), 200);
+        return;
+      }
       // The socket dropped before the end frame: fall back to polling the document.
       s.poll = setInterval(async () => {
         try {
@@ -334,9 +336,14 @@ export function openDocument(doc) {
 
 /* ------------------------------------------------------------------ drawing */
 
+/** Redraw times (ms, last 500): lets tests check that plots update in batches, not per frame. */
+export const drawTimes = [];
+
 function draw() {
   const s = cur;
   if (!s || !s.plant) return;
+  drawTimes.push(performance.now());
+  if (drawTimes.length > 500) drawTimes.shift();
   const els = plotEls();
   const plant = s.plant;
   if (s.dirty.cost) {
