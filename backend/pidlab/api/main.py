@@ -91,6 +91,7 @@ def create_app(settings: Settings | None = None) -> FastAPI:
     app.state.store = store
     app.state.manager = manager
     app.state.credentials = credentials
+    app.state.access_failures = access.failure_limiter()
     errors.install(app)
     app.add_middleware(GateMiddleware, settings=settings, credentials=credentials,
                        limiter=RateLimiter(settings.rate, settings.bucket_size))

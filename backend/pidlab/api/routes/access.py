@@ -20,9 +20,12 @@ from pidlab.service.store import Store
 
 router = APIRouter(prefix="/api", tags=["access"])
 
-#: Wrong codes per client address: 10 at once, then one every 6 s (no brute forcing).
-_failures = RateLimiter(rate=1 / 6, capacity=10)
 ACCESS_MAX_AGE = 30 * 24 * 3600
+
+
+def failure_limiter() -> RateLimiter:
+    """Wrong codes per client address: 10 at once, then one every 6 s (no brute forcing)."""
+    return RateLimiter(rate=1 / 6, capacity=10)
 
 
 def _me(store: Store, credentials: Credentials, identity: Identity) -> dict[str, object]:
@@ -44,7 +47,8 @@ async def access(body: AccessRequest, request: Request, credentials: Credentials
         return Response(status_code=204)  # nothing to unlock
     token = credentials.check_code(body.code, body.role)
     if token is None:
-        wait = _failures.acquire(client)
+        failures: RateLimiter = request.app.state.access_failures
+        wait = failures.acquire(client)
         if wait > 0:
             retry = max(1, int(wait + 0.999))
             return problem(429, f"Too many wrong codes; try again in {retry} s.",

@@ -1,0 +1,135 @@
+"""Teaching-lab features: access code, instructor credential, display names, rate limits."""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+
+import pytest
+from websockets.exceptions import ConnectionClosed
+from websockets.sync.client import connect
+
+from .support import LiveServer, wait_until_done
+
+CODE = "otter-42"
+TEACHER = "heron-7"
+
+
+def test_without_codes_everything_is_open_and_nobody_is_instructor(server: LiveServer) -> None:
+    alice, bob = server.client(), server.client()
+    me = alice.get("/api/me").json()
+    assert me["access_required"] is False and me["authorized"] is True
+    assert me["instructor"] is False and me["name"] is None
+    assert me["label"].startswith("guest-")
+    assert alice.post("/api/access", json={"code": "anything"}).status_code == 204
+    assert alice.post("/api/access", json={"code": "x", "role": "instructor"}).status_code == 401
+    sid = alice.post("/api/sessions", json={"plant": "catamaran", "max_episodes": 1}).json()["id"]
+    wait_until_done(alice, sid)
+    assert bob.delete(f"/api/sessions/{sid}").status_code == 403  # API.md: owner only
+
+
+def test_access_code_gates_the_api(serve: Callable[..., LiveServer]) -> None:
+    server = serve(access_code=CODE)
+    visitor = server.client()
+    assert visitor.get("/api/health").status_code == 200
+    assert visitor.get("/").status_code == 200  # the page itself loads, to ask for the code
+    me = visitor.get("/api/me").json()
+    assert me["access_required"] is True and me["authorized"] is False
+    for method, path, body in (("GET", "/api/plants", None),
+                               ("POST", "/api/probes", {"plant": "catamaran"}),
+                               ("GET", "/api/sessions", None), ("GET", "/api/sessions/x", None),
+                               ("PUT", "/api/me", {"name": "x"})):
+        r = visitor.request(method, path, json=body)
+        assert r.status_code == 401, path
+        assert "access code" in r.json()["detail"]
+    wrong = visitor.post("/api/access", json={"code": "otter-41"})
+    assert wrong.status_code == 401 and CODE not in wrong.text
+    right = visitor.post("/api/access", json={"code": CODE})
+    assert right.status_code == 204
+    cookie = right.headers["set-cookie"]
+    assert cookie.startswith("pidlab_access=") and "HttpOnly" in cookie and CODE not in cookie
+    assert visitor.get("/api/plants").status_code == 200
+    assert visitor.get("/api/me").json()["authorized"] is True
+    script = server.client(headers={"X-Access-Code": CODE})  # scripts may send a header
+    assert script.get("/api/plants").status_code == 200
+    assert server.client(headers={"X-Access-Code": "nope"}).get("/api/plants").status_code == 401
+    forged = server.client(cookies={"pidlab_access": "0" * 64})
+    assert forged.get("/api/plants").status_code == 401
+
+
+def test_access_code_gates_the_stream(serve: Callable[..., LiveServer]) -> None:
+    server = serve(access_code=CODE)
+    owner = server.client(headers={"X-Access-Code": CODE})
+    sid = owner.post("/api/sessions", json={"plant": "catamaran", "max_episodes": 2}).json()["id"]
+    wait_until_done(owner, sid)
+    url = f"{server.ws}/api/sessions/{sid}/stream"
+    with pytest.raises(ConnectionClosed) as closed, connect(url) as ws:
+        ws.recv()
+    assert closed.value.rcvd is not None and closed.value.rcvd.code == 4401
+    with connect(url, additional_headers={"X-Access-Code": CODE}) as ws:
+        frames = list(ws)
+    assert len(frames) == 3
+
+
+def test_wrong_codes_are_rate_limited(serve: Callable[..., LiveServer]) -> None:
+    server = serve(access_code=CODE)
+    guesser = server.client()
+    statuses = [guesser.post("/api/access", json={"code": f"guess-{i}"}).status_code
+                for i in range(12)]
+    assert statuses[:10] == [401] * 10 and statuses[-1] == 429
+
+
+def test_instructor_deletes_anyones_session(serve: Callable[..., LiveServer]) -> None:
+    server = serve(access_code=CODE, instructor_code=TEACHER)
+    student, other, teacher = (server.client(headers={"X-Access-Code": CODE}) for _ in range(3))
+    sid = student.post("/api/sessions", json={"plant": "catamaran", "max_episodes": 1}).json()["id"]
+    wait_until_done(student, sid)
+    assert other.delete(f"/api/sessions/{sid}").status_code == 403
+    assert teacher.post("/api/access", json={"code": CODE, "role": "instructor"}
+                        ).status_code == 401  # the student code is not the instructor's
+    r = teacher.post("/api/access", json={"code": TEACHER, "role": "instructor"})
+    assert r.status_code == 204 and r.headers["set-cookie"].startswith("pidlab_instructor=")
+    assert teacher.get("/api/me").json()["instructor"] is True
+    assert teacher.post(f"/api/sessions/{sid}/stop").status_code == 403  # stop: owner only
+    assert teacher.delete(f"/api/sessions/{sid}").status_code == 204
+    assert student.get(f"/api/sessions/{sid}").status_code == 404
+    # the instructor code alone also opens the API
+    only_teacher = server.client(headers={"X-Access-Code": TEACHER})
+    assert only_teacher.get("/api/plants").status_code == 200
+    assert only_teacher.get("/api/me").json()["instructor"] is True
+
+
+def test_instructor_code_falls_back_to_the_access_code(serve: Callable[..., LiveServer]) -> None:
+    server = serve(access_code=CODE)
+    teacher = server.client()
+    assert teacher.post("/api/access", json={"code": CODE, "role": "instructor"}).status_code == 204
+    assert teacher.get("/api/me").json()["instructor"] is True
+
+
+def test_display_names(server: LiveServer) -> None:
+    alice, bob = server.client(), server.client()
+    r = alice.put("/api/me", json={"name": "  Alice \t\n  Liddell\u0000 "})
+    assert r.status_code == 200 and r.json()["name"] == "Alice Liddell"
+    assert alice.get("/api/me").json()["name"] == "Alice Liddell"
+    sid = alice.post("/api/sessions", json={"plant": "catamaran", "max_episodes": 1}).json()["id"]
+    wait_until_done(alice, sid)
+    listed = bob.get("/api/sessions", params={"all": "1"}).json()
+    assert [(s["id"], s["owner"], s["mine"]) for s in listed] == [(sid, "Alice Liddell", False)]
+    assert bob.get(f"/api/sessions/{sid}").json()["owner"] == "Alice Liddell"
+    assert alice.put("/api/me", json={"name": "   "}).json()["name"] is None  # cleared
+    label = alice.get("/api/me").json()["label"]
+    assert bob.get("/api/sessions", params={"all": 1}).json()[0]["owner"] == label
+
+
+def test_request_rate_limit(serve: Callable[..., LiveServer]) -> None:
+    server = serve(rate=0.001, burst=3)  # three requests, then one every 1000 s
+    client = server.client()
+    client.get("/")  # static files are not limited; this one also sets the identity cookie
+    assert [client.get("/api/plants").status_code for _ in range(3)] == [200, 200, 200]
+    r = client.get("/api/plants")
+    assert r.status_code == 429
+    assert int(r.headers["retry-after"]) >= 1 and "Too many requests" in r.json()["detail"]
+    assert all(client.get("/api/health").status_code == 200 for _ in range(10))  # exempt
+    assert client.get("/").status_code == 200
+    other = server.client()  # another identity has its own bucket
+    other.get("/")
+    assert other.get("/api/plants").status_code == 200
