@@ -26,12 +26,14 @@ export class ApiError extends Error {
 
 function cleanMsg(msg) {
   // pydantic prefixes custom errors with "Value error, "; students need only the sentence.
-  return msg.replace(/^Value error, /, "");
+  const s = msg.replace(/^Value error, /, "").trim();
+  if (!s) return s;
+  return s.charAt(0).toUpperCase() + s.slice(1) + (/[.!?)]$/.test(s) ? "" : ".");
 }
 
 function describe(status, body, retryAfter) {
   const detail = body && body.detail;
-  if (typeof detail === "string") return detail;
+  if (typeof detail === "string") return cleanMsg(detail);
   if (Array.isArray(detail) && detail.length) {
     return detail.map((d) => cleanMsg(String(d.msg ?? ""))).join(" ");
   }

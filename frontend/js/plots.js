@@ -139,7 +139,7 @@ export function costFigure(series, { empty = "No episodes yet" } = {}) {
         showlegend: series.length > 1,
         hovermode: "closest",
         xaxis: axis(t, { title: "episode", rangemode: "tozero" }),
-        yaxis: axis(t, { title: "episode cost (weighted, a.u.)", type: "log", exponentformat: "power", dtick: decades < 1.5 ? "D2" : undefined }),
+        yaxis: axis(t, { title: "episode cost (weighted, a.u.)", type: "log", exponentformat: "power", dtick: decades < 4 ? "D2" : undefined }),
       }),
     };
   };

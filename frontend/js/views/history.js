@@ -69,11 +69,15 @@ export async function refreshHistory() {
       h("td", { class: "reason small" }, it.reason || ""),
       h(
         "td",
+        {},
+        h(
+        "div",
         { class: "row-actions" },
         h("button", { type: "button", class: "btn tiny", on: { click: () => onOpen(it.id) }, attrs: { "aria-label": `Open session of ${created}` } }, "Open"),
         h("a", { class: "btn tiny ghost", href: api.exportUrl(it.id, "json"), download: `pidlab-${it.id}.json` }, "JSON"),
         h("a", { class: "btn tiny ghost", href: api.exportUrl(it.id, "csv"), download: `pidlab-${it.id}.csv` }, "CSV"),
         h("button", { type: "button", class: "btn tiny danger-ghost", on: { click: (ev) => remove(it.id, ev.currentTarget) }, attrs: { "aria-label": `Delete session of ${created}` } }, "Delete"),
+        ),
       ),
     );
   });
@@ -139,7 +143,8 @@ async function compareSelected() {
   panel.hidden = false;
   const plotEl = $('[data-plot="compare"]');
   purge(plotEl);
-  const names = docs.map((d, i) => `${"AB"[i]}: ${plantName(d.plant || (d.request || {}).plant)} · ${d.status}`);
+  const short = (name) => name.replace(/\s*\([^)]*\)\s*$/, "");
+  const names = docs.map((d, i) => `${"AB"[i]}: ${short(plantName(d.plant || (d.request || {}).plant))} · ${d.status}`);
   show(
     plotEl,
     costFigure(
@@ -188,6 +193,7 @@ function summary(doc, name, plant) {
       h("dt", {}, "Status"), h("dd", {}, statusBadge(doc.status), " ", doc.reason || ""),
       h("dt", {}, "Episodes"), h("dd", {}, String((doc.episodes || []).length)),
       h("dt", {}, "Best cost"), h("dd", {}, fmt(best)),
+      h("dt", {}, "Scenario"), h("dd", {}, scenarioWords(req.scenario, plant)),
       h("dt", {}, "η"), h("dd", {}, fmt(req.eta)),
       h("dt", {}, "W_P, W_I, W_D"), h("dd", {}, `${vec(w.W_P)} ${vec(w.W_I)} ${vec(w.W_D)}`),
       h("dt", {}, "Created"), h("dd", {}, fmtTime(doc.created_at)),
@@ -195,6 +201,19 @@ function summary(doc, name, plant) {
     plant && doc.comparison ? comparisonTable(doc.comparison, plant, ["Learned PID", baselineName(req.baseline)]) : null,
     plant && doc.gains ? gainsBlock(doc.gains, plant) : null,
   );
+}
+
+/** "15 s, control from 5 s; wave (5, 5) deg at 0.8 Hz" */
+function scenarioWords(sc, plant) {
+  if (!sc) return "—";
+  const unit = plant && plant.inputs[0] ? ` ${plant.inputs[0].unit || ""}` : "";
+  const vec = (v) => (Array.isArray(v) ? `(${v.map((x) => fmt(x)).join(", ")})` : "");
+  const d = sc.disturbance || { type: "none" };
+  let dist = "no disturbance";
+  if (d.type === "wave") dist = `wave ${vec(d.amplitude)}${unit} at ${fmt(d.frequency)} Hz`;
+  else if (d.type === "step") dist = `step ${vec(d.amplitude)}${unit} at ${fmt(d.time)} s`;
+  const noise = Array.isArray(sc.noise_std) && sc.noise_std.some((x) => x > 0) ? `; noise σ ${vec(sc.noise_std)}` : "";
+  return `${fmt(sc.duration)} s, control from ${fmt(sc.control_start)} s; ${dist}${noise}`;
 }
 
 function closeCompare() {

@@ -84,6 +84,9 @@ export async function refreshInstructor() {
       h("td", { class: "num" }, fmt(it.best_cost)),
       h(
         "td",
+        {},
+        h(
+        "div",
         { class: "row-actions" },
         h("button", { type: "button", class: "btn tiny", attrs: { "aria-label": `Open ${who}'s session` }, on: { click: () => onOpen(it.id) } }, "Open"),
         h("a", { class: "btn tiny ghost", href: api.exportUrl(it.id, "json"), download: `pidlab-${it.id}.json` }, "JSON"),
@@ -93,6 +96,7 @@ export async function refreshInstructor() {
           attrs: { "aria-label": `Delete ${who}'s session` },
           on: { click: (ev) => remove(it.id, ev.currentTarget) },
         }, "Delete") : null,
+        ),
       ),
     );
   });

@@ -110,14 +110,15 @@ function convergenceBody() {
   const eta = readNumber($("#ln-eta"), errors);
   const jacobian = readJacobian(errors);
   if (errors.length || eta === undefined || !store.get("plantSpec")) return null;
+  if (!(eta > 0)) return { invalid: "η must be positive: it scales every correction." };
   return { plant: store.get("plantSpec"), jacobian, eta };
 }
 
 async function updateConvergence() {
   const body = convergenceBody();
   if (inflight) inflight.abort();
-  if (!body) {
-    renderConvergence(null, "Enter η (and a complete Ĵ) to see whether learning converges.");
+  if (!body || body.invalid) {
+    renderConvergence(null, body ? body.invalid : "Enter η (and a complete Ĵ) to see whether learning converges.");
     return;
   }
   const ctrl = new AbortController();
