@@ -110,7 +110,7 @@ def test_learning_streams_episodes_and_ends_with_comparison(
     assert "dash" in dashes and "solid" in dashes
     # Redraws are batched: never two within 200 ms.
     times = page.evaluate("() => window.pidlab.drawTimes.slice()")
-    gaps = [b - a for a, b in zip(times, times[1:])]
+    gaps = [b - a for a, b in zip(times, times[1:], strict=False)]
     assert all(g >= 200 for g in gaps), gaps
     # The comparison table marks the better value of every row, and the gains are shown.
     table = page.locator("[data-comparison] table")
@@ -147,7 +147,10 @@ def test_bad_value_shows_a_message_at_its_field(lab: tuple[Page, Recorder]) -> N
     page, _ = lab
     duration = page.get_by_label("Duration [s]")
     duration.fill("-5")
-    with page.expect_response(lambda r: r.url.endswith("/api/sessions") and r.request.method == "POST") as resp:
+    def is_create(r):  # type: ignore[no-untyped-def]
+        return r.url.endswith("/api/sessions") and r.request.method == "POST"
+
+    with page.expect_response(is_create) as resp:
         _start(page)
     assert resp.value.status == 422
     expect(duration).to_have_attribute("aria-invalid", "true")

@@ -49,9 +49,29 @@ function build(doc) {
   eq40.hidden = eq40.disabled = !paperGains(doc);
   $("[data-init-gains]").value = "zero";
   offerLastGains(store.get("lastGains"));
+  primeLastGains(doc);
   clearErrors(form());
   $('[data-action-error="session"]').textContent = "";
   scheduleConvergence();
+}
+
+/** After a reload, "last learned" comes from the newest finished session on this plant. */
+async function primeLastGains(doc) {
+  const spec = store.get("plantSpec");
+  const last = store.get("lastGains");
+  if (last && last.key === plantKey(spec)) return;
+  try {
+    const items = await api.sessions();
+    const hit = items.find((it) => it.plant === doc.id && it.n_episodes > 0 && !["queued", "running"].includes(it.status));
+    if (!hit) return;
+    const saved = await api.session(hit.id);
+    if (store.get("plantSpec") !== spec || !saved.gains) return;
+    if (plantKey(saved.plant || (saved.request || {}).plant) !== plantKey(spec)) return;
+    if (store.get("lastGains") && store.get("lastGains").key === plantKey(spec)) return;
+    store.set("lastGains", { key: plantKey(spec), gains: saved.gains, label: `${saved.status}, ${(saved.episodes || []).length} episodes` });
+  } catch {
+    /* no history: "last learned" stays unavailable */
+  }
 }
 
 function offerLastGains(last) {

@@ -191,20 +191,23 @@ function renderInfo(doc) {
     facts,
     h("div", { class: "channel-tables" }, channelTable("Inputs u", doc.inputs), channelTable("Outputs y", doc.outputs)),
   ];
-  if (doc.model) {
-    const states = Array.from({ length: doc.n_states }, (_, i) => ({ name: `x${i + 1}` }));
+  const model = doc.model || doc.linearization;
+  if (model) {
+    const states = Array.isArray(doc.states) && doc.states.length
+      ? doc.states
+      : Array.from({ length: doc.n_states }, (_, i) => ({ name: `x${i + 1}` }));
     parts.push(
       h(
         "details",
         { class: "advanced" },
-        h("summary", {}, "Model A, B, C, D (continuous)"),
+        h("summary", {}, doc.model ? "Model A, B, C, D (continuous)" : "Linearization A, B, C, D at the operating point"),
         h(
           "div",
           { class: "model-grid" },
-          matrixTable(doc.model.A, { caption: "A", rows: states, cols: states, digits: 3 }),
-          matrixTable(doc.model.B, { caption: "B", rows: states, cols: doc.inputs, digits: 3 }),
-          matrixTable(doc.model.C, { caption: "C", rows: doc.outputs, cols: states, digits: 3 }),
-          doc.model.D ? matrixTable(doc.model.D, { caption: "D", rows: doc.outputs, cols: doc.inputs, digits: 3 }) : null,
+          matrixTable(model.A, { caption: "A", rows: states, cols: states, digits: 3 }),
+          matrixTable(model.B, { caption: "B", rows: states, cols: doc.inputs, digits: 3 }),
+          matrixTable(model.C, { caption: "C", rows: doc.outputs, cols: states, digits: 3 }),
+          model.D ? matrixTable(model.D, { caption: "D", rows: doc.outputs, cols: doc.inputs, digits: 3 }) : null,
         ),
       ),
     );
@@ -214,7 +217,7 @@ function renderInfo(doc) {
       h(
         "div",
         { class: "exact-j" },
-        h("span", { class: "label-like" }, "Exact one-step Jacobian J = HΓ"),
+        h("span", { class: "label-like" }, doc.linear ? "Exact one-step Jacobian J = HΓ" : "One-step Jacobian J = HΓ of the linearization"),
         matrixTable(doc.jacobian, { rows: doc.outputs, cols: doc.inputs }),
         h("p", { class: "hint" }, `Rows: outputs (${doc.outputs.map(channelLabel).join(", ")}); columns: inputs (${doc.inputs.map(channelLabel).join(", ")}).`),
       ),

@@ -50,6 +50,8 @@ function build(doc) {
     legend: "Reference d (per output)", prefix: "Reference", loc: "scenario.reference", channels: doc.outputs,
     unit: (ch) => ch.unit || "",
   });
+  const name = scenarioDefaults(doc).name;
+  $("[data-scenario-name]").textContent = name ? `default: ${name}` : "";
   fillScenario(scenarioDefaults(doc));
 }
 

@@ -70,6 +70,7 @@ export function reset(plant = store.get("plant")) {
   setText("[data-session-id]", "—");
   replace($("[data-comparison]"));
   replace($("[data-final-gains]"));
+  $("[data-exports]").hidden = true;
   $("[data-results-note]").textContent = "The comparison appears when a session ends. Lower is better for every metric.";
   if (plant) {
     cur.dirty = { cost: true, traj: true };
@@ -278,6 +279,11 @@ function showDocument(s, doc) {
 
 function renderResults(s, doc) {
   const plant = s.plant;
+  const exports = $("[data-exports]");
+  exports.hidden = !TERMINAL.has(doc.status);
+  $('[data-export="json"]').href = api.exportUrl(doc.id, "json");
+  $('[data-export="csv"]').href = api.exportUrl(doc.id, "csv");
+  $('[data-export="trajectory"]').href = api.exportUrl(doc.id, "csv", "trajectory");
   const note = $("[data-results-note]");
   if (doc.comparison) {
     const req = doc.request || {};
@@ -324,6 +330,9 @@ export function openDocument(doc) {
   runBaseline(s, doc.request || { plant: doc.plant });
   if (TERMINAL.has(doc.status)) {
     showDocument(s, doc);
+    if (doc.gains) {
+      store.set("lastGains", { key: plantKey(s.spec), gains: doc.gains, label: `${doc.status}, ${s.episodes.length} episodes` });
+    }
     runBest(s, doc);
   } else {
     setStatus(doc.status);
@@ -346,10 +355,12 @@ function draw() {
   if (drawTimes.length > 500) drawTimes.shift();
   const els = plotEls();
   const plant = s.plant;
+  const jobs = [];
   if (s.dirty.cost) {
+    s.dirty.cost = false;
     const eps = s.episodes;
-    show(els.cost, costFigure([{ name: "PID", x: eps.map((e) => e.index), y: eps.map((e) => e.cost), color: PID_COLOR }]));
-    show(els.gains, gainsFigure(eps, plant.inputs, plant.outputs));
+    jobs.push(() => show(els.cost, costFigure([{ name: "PID", x: eps.map((e) => e.index), y: eps.map((e) => e.cost), color: PID_COLOR }])));
+    jobs.push(() => show(els.gains, gainsFigure(eps, plant.inputs, plant.outputs)));
     const n = eps.length;
     setText("[data-episode-count]", n ? `${n}${s.maxEpisodes ? ` / ${s.maxEpisodes}` : ""}` : "—");
     if (n) {
@@ -357,9 +368,9 @@ function draw() {
       for (const e of eps) if (e.cost < best.cost) best = e;
       setText("[data-best-cost]", `${fmt(best.cost)} (ep. ${best.index})`);
     }
-    s.dirty.cost = false;
   }
   if (s.dirty.traj) {
+    s.dirty.traj = false;
     const ys = [];
     const us = [];
     if (s.traj) {
@@ -370,10 +381,18 @@ function draw() {
       ys.push({ name: s.baseline.label, t: s.baseline.t, rows: s.baseline.y, color: BASE_COLOR, dash: "dash" });
       us.push({ name: s.baseline.label, t: s.baseline.t, rows: s.baseline.u, color: BASE_COLOR, dash: "dash", shape: "hv" });
     }
-    show(els.outputs, channelsFigure(plant.outputs, ys, { empty: "Outputs of the current episode appear here" }));
-    show(els.inputs, channelsFigure(plant.inputs, us, { empty: "Inputs of the current episode appear here" }));
-    s.dirty.traj = false;
+    jobs.push(() => show(els.outputs, channelsFigure(plant.outputs, ys, { empty: "Outputs of the current episode appear here" })));
+    jobs.push(() => show(els.inputs, channelsFigure(plant.inputs, us, { empty: "Inputs of the current episode appear here" })));
   }
+  // One plot per animation frame: no single long task, the page stays responsive while streaming.
+  const next = () => {
+    if (s !== cur) return;
+    const job = jobs.shift();
+    if (!job) return;
+    job();
+    if (jobs.length) requestAnimationFrame(next);
+  };
+  next();
 }
 
 /** For tests: is a stream open right now? */
