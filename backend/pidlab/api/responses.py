@@ -1,27 +1,32 @@
-"""Response classes: JSON through ``pidlab.encoding`` (orjson, finite numbers only), CSV."""
+"""Response classes: JSON through ``pidlab.encoding`` (orjson, finite numbers only), downloads."""
 
 from __future__ import annotations
 
 from typing import Any
 
+from starlette.responses import JSONResponse as _StarletteJSON
 from starlette.responses import Response
 
 from pidlab.encoding import dumps
 
 
-class JSONResponse(Response):
-    """The API's default response: orjson, and a refusal of NaN/Infinity anywhere."""
+class JSONResponse(_StarletteJSON):
+    """The API's default response: orjson, and a refusal of NaN/Infinity anywhere.
 
-    media_type = "application/json"
+    A subclass of Starlette's ``JSONResponse`` so FastAPI documents the route's
+    response model in the OpenAPI schema.
+    """
 
     def render(self, content: Any) -> bytes:
         return dumps(content)
 
 
-class RawJSONResponse(Response):
-    """Already-encoded JSON (stored documents are served without re-encoding)."""
+class RawJSONResponse(_StarletteJSON):
+    """Already-encoded JSON (encoded off the event loop, or served as stored)."""
 
-    media_type = "application/json"
+    def render(self, content: Any) -> bytes:
+        assert isinstance(content, bytes)
+        return content
 
 
 def download(content: bytes | str, filename: str, media_type: str) -> Response:

@@ -33,6 +33,7 @@ REASON_SHUTDOWN_RUNNING = "the server shut down while this session was running; 
 REASON_SHUTDOWN_QUEUED = "the server shut down before this session started"
 REASON_STOPPED_QUEUED = "stopped by the user before it started"
 REASON_DELETED = "the session was deleted"
+REASON_UNSTORABLE = "the session's results held a number that is not finite; its episodes are kept"
 
 
 class SessionRunLike(Protocol):
@@ -71,6 +72,7 @@ class ActiveSession:
     reason: str | None = None
     updated_at: float = 0.0
     summary: dict[str, Any] = field(default_factory=dict)
+    stored_summary: dict[str, Any] = field(default_factory=dict)
     episodes: list[dict[str, Any]] = field(default_factory=list)
     pending: list[EpisodeRow] = field(default_factory=list)
     stored: int = 0
@@ -186,7 +188,7 @@ class SessionManager:
         now = self._clock()
         a = ActiveSession(id=new_id(), owner=owner, plant=plant_label(run), run=run,
                           created_at=now, updated_at=now)
-        a.summary = run.summary()
+        a.summary = a.stored_summary = run.summary()
         with self._lock:
             if self._closing:
                 raise LimitExceeded("The server is shutting down; try again in a moment.", 5)
@@ -324,6 +326,7 @@ class SessionManager:
         """Commit buffered episodes (caller holds ``a.lock``)."""
         self.store.record_progress(a.id, updated_at=a.updated_at, episodes=a.pending,
                                    summary=a.summary, best=a.best())
+        a.stored_summary = a.summary
         a.stored += len(a.pending)
         a.pending = []
         a.last_flush = time.monotonic()
@@ -344,8 +347,20 @@ class SessionManager:
                     episodes=a.pending, document=doc, best_trajectory=trajectory,
                     summary=summary, best=a.best(),
                 )
-            except Exception:
+            except Exception:  # e.g. a non-finite number in the core's results
                 log.exception("could not store the end of session %s", a.id[:8])
+                status, reason = "failed", REASON_UNSTORABLE
+                a.status, a.reason, a.summary = status, reason, a.stored_summary
+                a.episodes = a.episodes[: a.stored]
+                a.pending = []
+                try:  # what was stored before is known to be storable
+                    self.store.finish_session(
+                        a.id, status=status, reason=reason, updated_at=a.updated_at,
+                        episodes=[], document=None, best_trajectory=None,
+                        summary=a.stored_summary, best=None,
+                    )
+                except Exception:
+                    log.exception("could not mark session %s failed", a.id[:8])
             a.stored += len(a.pending)
             a.pending = []
             a.gone = True  # nothing more is written for it
