@@ -53,18 +53,17 @@ def test_hub_drops_a_full_subscriber_without_blocking_others() -> None:
         hub = Hub()
         *_, slow = hub.subscribe(limit=3)
         *_, fast = hub.subscribe(limit=1000)
-        done = threading.Event()
 
-        def worker() -> None:
+        def worker() -> None:  # publishing never waits for a reader
             for i in range(20):
                 hub.publish(f"f{i}")
             hub.close("end")
-            done.set()
 
-        threading.Thread(target=worker).start()
+        t = threading.Thread(target=worker)
+        t.start()
+        t.join()  # finished although nobody has read anything yet
         got = await _drain(fast)  # the slow one never reads, the fast one still gets all
         assert got == [f"f{i}" for i in range(20)] + ["end"]
-        assert done.is_set()
         with pytest.raises(SubscriberDropped):
             await slow.next()
 
