@@ -27,7 +27,10 @@ export function matrixEditor(host, o) {
         spellcheck: false,
         dataset: { loc: `${o.loc}.${i}.${j}` },
         attrs: { "aria-label": `${o.name} row ${r.name}, column ${c.name}` },
-        on: { input: () => o.onInput && o.onInput() },
+        on: {
+          input: () => o.onInput && o.onInput(),
+          paste: (ev) => pasteBlock(ev, cells, i, j, o.onInput),
+        },
       });
       cells[i].push(input);
       tr.append(h("td", { class: "field" }, input));
@@ -61,6 +64,24 @@ export function matrixEditor(host, o) {
       }));
     },
   };
+}
+
+/** Pasting several numbers into one cell fills the grid from that cell (rows by line or ";"). */
+function pasteBlock(ev, cells, i0, j0, onInput) {
+  const text = (ev.clipboardData || window.clipboardData).getData("text");
+  let M;
+  try {
+    M = parseMatrix(text);
+  } catch {
+    return; // not a matrix: let the browser paste it as text
+  }
+  if (M.length === 1 && M[0].length === 1) return;
+  ev.preventDefault();
+  M.forEach((row, di) => row.forEach((x, dj) => {
+    const cell = cells[i0 + di] && cells[i0 + di][j0 + dj];
+    if (cell) cell.value = fmtInput(x);
+  }));
+  if (onInput) onInput();
 }
 
 /** A read-only matrix table with row/column headers; `caption` is shown above it. */

@@ -83,6 +83,15 @@ def test_probe_fills_the_jacobian(lab: tuple[Page, Recorder]) -> None:
     # "Use eq. 33" types the paper's matrix into the same editor.
     page.get_by_role("button", name="Use eq. 33").click()
     expect(cells.nth(2)).to_have_value("-0.00029")
+    # Pasting a whole matrix into the first cell fills the grid.
+    page.get_by_role("button", name="Clear (server probes)").click()
+    cells.first.focus()
+    page.evaluate("""() => {
+      const dt = new DataTransfer(); dt.setData('text/plain', '1 2; 3 4');
+      document.activeElement.dispatchEvent(
+        new ClipboardEvent('paste', {clipboardData: dt, bubbles: true, cancelable: true}));
+    }""")
+    expect(cells.nth(3)).to_have_value("4")
     assert rec.console_errors == []
 
 
@@ -245,7 +254,7 @@ def test_history_compares_exports_and_deletes(lab: tuple[Page, Recorder]) -> Non
     expect(rows).to_have_count(1)
 
 
-def test_theme_toggle_is_remembered(browser: object, server: object) -> None:
+def test_theme_toggle_is_remembered(browser: object, server: object, artifacts: object) -> None:
     ctx, page, _ = new_page(browser, server.url, color_scheme="dark")  # type: ignore[attr-defined]
     page.goto("/")
     wait_ready(page)
@@ -257,6 +266,7 @@ def test_theme_toggle_is_remembered(browser: object, server: object) -> None:
     _wait_end(page)
     bg = "() => document.querySelector('[data-plot=cost]')._fullLayout.paper_bgcolor"
     dark_bg = page.evaluate(bg)
+    page.screenshot(path=str(artifacts / "dashboard-dark.png"))  # type: ignore[operator]
     switch.click()
     expect(html).to_have_attribute("data-theme", "light")
     expect(switch).to_have_attribute("aria-checked", "false")
@@ -269,7 +279,7 @@ def test_theme_toggle_is_remembered(browser: object, server: object) -> None:
     ctx.close()  # type: ignore[attr-defined]
 
 
-def test_usable_at_1024_and_keyboard(browser: object, server: object) -> None:
+def test_usable_at_1024_and_keyboard(browser: object, server: object, artifacts: object) -> None:
     ctx, page, rec = new_page(browser, server.url, width=1024, height=768)  # type: ignore[attr-defined]
     page.goto("/")
     wait_ready(page)
@@ -286,6 +296,8 @@ def test_usable_at_1024_and_keyboard(browser: object, server: object) -> None:
     page.get_by_label("Max episodes").fill("2")
     eta.press("Enter")
     _wait_end(page)
+    assert page.evaluate("() => document.documentElement.scrollWidth") <= 1024
+    page.screenshot(path=str(artifacts / "dashboard-1024.png"))  # type: ignore[operator]
     assert rec.console_errors == []
     ctx.close()  # type: ignore[attr-defined]
 

@@ -18,7 +18,8 @@ const scopes = () => [$('[data-scope="plant"]'), $("[data-probe-form]")];
 
 export function initProbe() {
   $("[data-probe-run]").addEventListener("click", runProbe);
-  $("[data-jhat-exact]").addEventListener("click", () => plantDoc && setJacobian(plantDoc.jacobian, "exact J = HΓ of the model"));
+  $("[data-jhat-exact]").addEventListener("click", () => plantDoc && setJacobian(
+    plantDoc.jacobian, plantDoc.linear ? "exact J = HΓ of the model" : "J = HΓ of the linearization"));
   $("[data-jhat-eq33]").addEventListener("click", () => setJacobian(paperJacobian(plantDoc), "paper eq. 33"));
   $("[data-jhat-clear]").addEventListener("click", () => setJacobian(null));
   $('[data-png="probe"]').addEventListener("click", () => downloadPng(plotEl(), "pidlab-probe"));
@@ -59,6 +60,7 @@ function build(doc) {
     },
   });
   $("[data-jhat-exact]").hidden = !doc.jacobian;
+  $("[data-jhat-exact]").textContent = doc.linear ? "Use exact J" : "Use J of the linearization";
   $("[data-jhat-eq33]").hidden = !paperJacobian(doc);
   clearErrors($('[data-scope="probe"]'));
   errorLine().textContent = "";
