@@ -152,8 +152,11 @@ class Store:
     Every write goes through one connection under one lock, so writers never
     contend with each other ("database is locked" cannot happen inside one
     process); readers borrow connections from a small pool and, thanks to WAL,
-    never block the writer. Commits use ``synchronous=FULL``: an acknowledged
-    write survives a crash of the process or of the machine.
+    never block the writer. ``synchronous=NORMAL`` in WAL mode: every commit
+    survives a crash or kill -9 of the server (the WAL is written before the
+    commit returns); only a power cut or kernel crash can lose the last
+    commits, never corrupt the database. That saves an fsync per commit, which
+    is a sizeable part of a short session.
     """
 
     def __init__(self, path: Path) -> None:
@@ -177,7 +180,7 @@ class Store:
         )
         conn.row_factory = sqlite3.Row
         conn.execute("PRAGMA busy_timeout=30000")
-        conn.execute("PRAGMA synchronous=FULL")
+        conn.execute("PRAGMA synchronous=NORMAL")
         if read_only:
             conn.execute("PRAGMA query_only=1")
         return conn

@@ -24,7 +24,7 @@ from pidlab.api.schemas import (
 from pidlab.core import jobs
 from pidlab.encoding import dumps
 from pidlab.service.identity import Credentials, Identity
-from pidlab.service.sessions import SessionManager, SessionView
+from pidlab.service.sessions import ActiveSession, SessionManager, SessionView
 from pidlab.service.store import Store
 
 router = APIRouter(prefix="/api/sessions", tags=["sessions"])
@@ -52,9 +52,12 @@ def _document(manager: SessionManager, credentials: Credentials, identity: Ident
 async def create_session(body: SessionRequest, manager: ManagerDep,
                          identity: IdentityDep) -> Response:
     """Start a learning session; it is queued and runs in the background."""
-    run = await run_in_threadpool(jobs.prepare_session, to_core(body))
-    active = await run_in_threadpool(manager.submit, run, owner=identity.id)
+    active = await run_in_threadpool(_prepare_and_submit, manager, to_core(body), identity.id)
     return JSONResponse({"id": active.id, "status": active.status}, status_code=201)
+
+
+def _prepare_and_submit(manager: SessionManager, body: dict[str, Any], owner: str) -> ActiveSession:
+    return manager.submit(jobs.prepare_session(body), owner=owner)
 
 
 def _listing(manager: SessionManager, credentials: Credentials, identity: Identity,

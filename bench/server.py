@@ -1,0 +1,139 @@
+"""Benchmark: a 52-episode catamaran session through a real ``pidlab serve`` vs a plain numpy loop.
+
+Run: ``python bench/server.py [--repeats 7]``. Starts a server on a free loopback port with a
+throw-away data dir, times ``POST /api/sessions {"plant": "catamaran"}`` until
+``GET /api/sessions/{id}`` reports it finished (median of ``--repeats``), times
+``bench/learning.py``'s ``numpy_reference_session()`` (the same learning written as a plain
+numpy loop) in the same run, and prints the ratio (goal: at least 20×). Nothing is asserted.
+"""
+
+from __future__ import annotations
+
+import argparse
+import importlib.util
+import os
+import signal
+import socket
+import statistics
+import subprocess
+import sys
+import tempfile
+import time
+from collections.abc import Iterator
+from contextlib import contextmanager
+from dataclasses import dataclass
+from pathlib import Path
+from types import ModuleType
+
+import httpx
+
+REPO = Path(__file__).resolve().parents[1]
+
+
+def load_learning_bench() -> ModuleType:
+    """``bench/learning.py`` (not a package), for its numpy reference loop."""
+    spec = importlib.util.spec_from_file_location("pidlab_bench_learning", REPO / "bench" / "learning.py")
+    assert spec is not None and spec.loader is not None
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    return module
+
+
+def free_port() -> int:
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        return int(s.getsockname()[1])
+
+
+@dataclass
+class Server:
+    """A running ``pidlab serve`` process."""
+
+    proc: subprocess.Popen[bytes]
+    port: int
+
+    @property
+    def url(self) -> str:
+        return f"http://127.0.0.1:{self.port}"
+
+    @property
+    def ws(self) -> str:
+        return f"ws://127.0.0.1:{self.port}"
+
+
+@contextmanager
+def running_server(**env: str) -> Iterator[Server]:
+    """Start ``python -m pidlab serve`` on loopback with a temporary data dir; stop it after."""
+    with tempfile.TemporaryDirectory(prefix="pidlab-bench-") as data:
+        port = free_port()
+        path = os.environ.get("PYTHONPATH")
+        backend = str(REPO / "backend")
+        full_env = {
+            **{k: v for k, v in os.environ.items() if not k.startswith("PIDLAB_")},
+            "PYTHONPATH": backend if not path else f"{backend}{os.pathsep}{path}",
+            "PIDLAB_DATA_DIR": data,
+            **env,
+        }
+        proc = subprocess.Popen(
+            [sys.executable, "-m", "pidlab", "serve", "--port", str(port), "--log-level", "warning"],
+            env=full_env, stdin=subprocess.DEVNULL,
+        )
+        server = Server(proc, port)
+        try:
+            deadline = time.monotonic() + 60
+            while time.monotonic() < deadline:
+                if proc.poll() is not None:
+                    raise RuntimeError("pidlab serve exited during start-up")
+                try:
+                    if httpx.get(f"{server.url}/api/health", timeout=1).status_code == 200:
+                        break
+                except httpx.HTTPError:
+                    time.sleep(0.05)
+            else:
+                raise RuntimeError("pidlab serve did not answer within 60 s")
+            yield server
+        finally:
+            proc.send_signal(signal.SIGTERM)
+            try:
+                proc.wait(30)
+            except subprocess.TimeoutExpired:
+                proc.kill()
+                proc.wait()
+
+
+def time_session(client: httpx.Client, body: dict[str, object]) -> float:
+    """Seconds from POST until GET reports the session ended."""
+    start = time.perf_counter()
+    session_id = client.post("/api/sessions", json=body).json()["id"]
+    deadline = start + 120
+    while time.perf_counter() < deadline:
+        status = client.get(f"/api/sessions/{session_id}").json()["status"]
+        if status not in ("queued", "running"):
+            return time.perf_counter() - start
+        time.sleep(0.005)
+    raise RuntimeError("session did not finish within 120 s")
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--repeats", type=int, default=7)
+    args = parser.parse_args()
+    body = {"plant": "catamaran"}
+    learning = load_learning_bench()
+    with running_server(PIDLAB_RATE="1000") as server, httpx.Client(base_url=server.url) as client:
+        warm = time_session(client, body)  # first one: kernel load, probe, caches
+        server_times = [time_session(client, body) for _ in range(args.repeats)]
+    numpy_times = []
+    for _ in range(max(3, args.repeats // 2)):
+        start = time.perf_counter()
+        learning.numpy_reference_session()
+        numpy_times.append(time.perf_counter() - start)
+    t_server, t_numpy = statistics.median(server_times), statistics.median(numpy_times)
+    print(f"first session through the server (warm-up):          {warm * 1e3:8.1f} ms")
+    print(f"server session, POST → finished (median of {args.repeats}):     {t_server * 1e3:8.1f} ms")
+    print(f"plain numpy loop, 52 episodes (median of {len(numpy_times)}):        {t_numpy * 1e3:8.1f} ms")
+    print(f"ratio numpy / server: {t_numpy / t_server:.1f}x (goal >= 20x)")
+
+
+if __name__ == "__main__":
+    main()
