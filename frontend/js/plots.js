@@ -138,11 +138,21 @@ export function costFigure(series, { empty = "No episodes yet" } = {}) {
       layout: baseLayout(t, {
         showlegend: series.length > 1,
         hovermode: "closest",
-        xaxis: axis(t, { title: "episode", rangemode: "tozero" }),
-        yaxis: axis(t, { title: "episode cost (weighted, a.u.)", type: "log", exponentformat: "power", dtick: decades < 4 ? "D2" : undefined }),
+        xaxis: axis(t, { title: "episode", rangemode: "tozero", ...episodeTicks(series.flatMap((s) => s.x)) }),
+        yaxis: axis(t, {
+          title: "episode cost (weighted, a.u.)", type: "log", exponentformat: "power",
+          // A narrow range gets plain numbers; a few decades get 1-2-5 ticks; many, one per decade.
+          ...(decades < 0.5 ? { tickformat: ".3~s" } : decades < 4 ? { dtick: "D2" } : {}),
+        }),
       }),
     };
   };
+}
+
+/** Whole-number episode ticks when there are only a few episodes. */
+function episodeTicks(xs) {
+  const max = xs.length ? Math.max(...xs) : 0;
+  return max <= 10 ? { dtick: 1, tick0: 0 } : {};
 }
 
 /** Stack `n` subplots vertically; returns layout axis entries and each row's y-axis id. */
@@ -220,6 +230,7 @@ export function gainsFigure(episodes, inputs, outputs) {
     const kinds = [["Kp", "K_P"], ["Ki", "K_I"], ["Kd", "K_D"]];
     const { layout, ids } = rows(t, 3, kinds.map(([, label]) => label), "episode");
     const x = episodes.map((e) => e.index);
+    Object.assign(layout.xaxis, episodeTicks(x));
     const data = [];
     let c = 0;
     kinds.forEach(([kind], r) => {
