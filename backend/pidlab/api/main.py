@@ -16,6 +16,7 @@ from starlette.staticfiles import StaticFiles
 
 import pidlab
 from pidlab.api import errors
+from pidlab.api.deps import CoreRunner
 from pidlab.api.middleware import GateMiddleware
 from pidlab.api.responses import JSONResponse
 from pidlab.api.routes import (
@@ -92,6 +93,7 @@ def create_app(settings: Settings | None = None) -> FastAPI:
     app.state.manager = manager
     app.state.credentials = credentials
     app.state.access_failures = access.failure_limiter()
+    app.state.core = CoreRunner()
     errors.install(app)
     app.add_middleware(GateMiddleware, settings=settings, credentials=credentials,
                        limiter=RateLimiter(settings.rate, settings.bucket_size))

@@ -9,6 +9,7 @@ from typing import Any
 from starlette.concurrency import run_in_threadpool
 from starlette.responses import Response
 
+from pidlab.api.deps import CoreRunner
 from pidlab.api.errors import problem
 from pidlab.api.present import iso, owner_names, plant_label
 from pidlab.api.responses import JSONResponse, RawJSONResponse
@@ -43,6 +44,7 @@ def _run_and_encode(
 
 
 async def run(
+    core: CoreRunner,
     job: Callable[[dict[str, Any]], dict[str, Any]],
     body: dict[str, Any],
     kind: ResultKind,
@@ -51,7 +53,7 @@ async def run(
     save: bool,
 ) -> Response:
     """Run a core job off the event loop (encoding included) and optionally keep its result."""
-    encoded = await run_in_threadpool(_run_and_encode, job, body, kind, store, identity, save)
+    encoded = await core(_run_and_encode, job, body, kind, store, identity, save)
     return RawJSONResponse(encoded)
 
 

@@ -3,9 +3,9 @@
 from __future__ import annotations
 
 from fastapi import APIRouter
-from starlette.concurrency import run_in_threadpool
 from starlette.responses import Response
 
+from pidlab.api.deps import CoreDep
 from pidlab.api.present import to_core
 from pidlab.api.responses import JSONResponse
 from pidlab.api.schemas import Convergence, ConvergenceRequest
@@ -15,6 +15,6 @@ router = APIRouter(prefix="/api/convergence", tags=["convergence"])
 
 
 @router.post("", response_model=Convergence)
-async def convergence(body: ConvergenceRequest) -> Response:
+async def convergence(body: ConvergenceRequest, core: CoreDep) -> Response:
     """Spectral radius of I − η J Ĵᵀ, the η bound and a verdict in words."""
-    return JSONResponse(await run_in_threadpool(jobs.convergence, to_core(body)))
+    return JSONResponse(await core(jobs.convergence, to_core(body)))

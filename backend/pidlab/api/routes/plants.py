@@ -3,9 +3,9 @@
 from __future__ import annotations
 
 from fastapi import APIRouter, Request
-from starlette.concurrency import run_in_threadpool
 from starlette.responses import Response
 
+from pidlab.api.deps import CoreDep
 from pidlab.api.errors import problem
 from pidlab.api.present import to_core
 from pidlab.api.responses import JSONResponse
@@ -17,23 +17,23 @@ router = APIRouter(prefix="/api/plants", tags=["plants"])
 
 
 @router.get("", response_model=list[PlantSummary])
-async def list_plants() -> Response:
+async def list_plants(core: CoreDep) -> Response:
     """Every catalog plant: signals, sample time, linear or not."""
-    return JSONResponse(await run_in_threadpool(catalog.list_plants))
+    return JSONResponse(await core(catalog.list_plants))
 
 
 @router.post("/describe", response_model=PlantDocument)
-async def describe(body: DescribeRequest) -> Response:
+async def describe(body: DescribeRequest, core: CoreDep) -> Response:
     """The plant document of any plant spec, custom state-space models included."""
-    return JSONResponse(await run_in_threadpool(catalog.describe, to_core(body)["plant"]))
+    return JSONResponse(await core(catalog.describe, to_core(body)["plant"]))
 
 
 @router.get("/{plant_id}", response_model=PlantDocument, responses={404: {"model": Problem}})
-async def get_plant(plant_id: str, request: Request) -> Response:
+async def get_plant(plant_id: str, request: Request, core: CoreDep) -> Response:
     """One plant with its defaults, model and exact Jacobian (query string: its params)."""
     params = dict(request.query_params) or None
     try:
-        doc = await run_in_threadpool(catalog.describe_plant, plant_id, params)
+        doc = await core(catalog.describe_plant, plant_id, params)
     except UnknownPlantError as err:
         return problem(404, err.msg)
     except PidlabError as err:

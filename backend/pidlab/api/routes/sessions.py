@@ -10,7 +10,7 @@ from fastapi import APIRouter, Query
 from starlette.concurrency import run_in_threadpool
 from starlette.responses import Response
 
-from pidlab.api.deps import CredentialsDep, IdentityDep, ManagerDep
+from pidlab.api.deps import CoreDep, CredentialsDep, IdentityDep, ManagerDep
 from pidlab.api.errors import problem
 from pidlab.api.present import iso, owner_names, session_document, to_core
 from pidlab.api.responses import JSONResponse, RawJSONResponse, download
@@ -49,10 +49,10 @@ def _document(manager: SessionManager, credentials: Credentials, identity: Ident
 
 @router.post("", status_code=201, response_model=SessionCreated,
              responses={429: {"model": Problem, "description": "a session limit was reached"}})
-async def create_session(body: SessionRequest, manager: ManagerDep,
-                         identity: IdentityDep) -> Response:
+async def create_session(body: SessionRequest, manager: ManagerDep, identity: IdentityDep,
+                         core: CoreDep) -> Response:
     """Start a learning session; it is queued and runs in the background."""
-    active = await run_in_threadpool(_prepare_and_submit, manager, to_core(body), identity.id)
+    active = await core(_prepare_and_submit, manager, to_core(body), identity.id)
     return JSONResponse({"id": active.id, "status": active.status}, status_code=201)
 
 

@@ -7,7 +7,7 @@ from typing import Annotated, Any
 from fastapi import APIRouter, Query
 from starlette.responses import Response
 
-from pidlab.api.deps import CredentialsDep, IdentityDep, StoreDep
+from pidlab.api.deps import CoreDep, CredentialsDep, IdentityDep, StoreDep
 from pidlab.api.present import to_core
 from pidlab.api.routes import _saved
 from pidlab.api.schemas import Problem, SavedItem, SimulationRequest, SimulationResult
@@ -21,12 +21,13 @@ _NOT_FOUND: dict[int | str, dict[str, Any]] = {404: {"model": Problem}}
 @router.post("", response_model=SimulationResult)
 async def run_simulation(
     body: SimulationRequest,
+    core: CoreDep,
     store: StoreDep,
     identity: IdentityDep,
     save: Annotated[bool, Query(description="keep the result; it then carries an id")] = False,
 ) -> Response:
     """Simulate one closed loop and measure it."""
-    return await _saved.run(jobs.run_simulation, to_core(body), "simulation", store, identity, save)
+    return await _saved.run(core, jobs.run_simulation, to_core(body), "simulation", store, identity, save)
 
 
 @router.get("", response_model=list[SavedItem])

@@ -50,6 +50,17 @@ async def _wait_disconnect(websocket: WebSocket) -> None:
             return
 
 
+async def _send(websocket: WebSocket, text: str) -> None:
+    """Send one frame, then let other tasks run.
+
+    A send into a socket with room returns without yielding; compressing and
+    writing a backlog of frames back to back (uvicorn compresses on the event
+    loop when the client offers permessage-deflate) would hold everyone else up.
+    """
+    await websocket.send_text(text)
+    await asyncio.sleep(0)
+
+
 class _ClientGone(Exception):
     pass
 
@@ -103,7 +114,7 @@ async def _stream_live(websocket: WebSocket, manager: SessionManager, session_id
         for text in (*stored, *backlog):
             if gone.done():
                 return
-            await websocket.send_text(text)
+            await _send(websocket, text)
         while True:
             try:
                 text, is_end = await _next(sub, gone)
@@ -114,7 +125,7 @@ async def _stream_live(websocket: WebSocket, manager: SessionManager, session_id
                            "reconnect to catch up",
                 )
                 return
-            await websocket.send_text(text)
+            await _send(websocket, text)
             if is_end:
                 await websocket.close()
                 return
@@ -129,6 +140,6 @@ async def _stream_stored(websocket: WebSocket, manager: SessionManager, session_
         return
     frames = await run_in_threadpool(manager.store.frames, session_id)
     for text in frames:
-        await websocket.send_text(text)
+        await _send(websocket, text)
     await websocket.send_text(end_frame(row.status, row.reason))
     await websocket.close()
