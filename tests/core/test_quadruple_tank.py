@@ -155,3 +155,25 @@ def test_bad_operating_point_is_a_located_error(params, loc):
 @pytest.mark.parametrize("alias", ["P−", "minimum-phase", "p-"])
 def test_operating_point_aliases(alias):
     assert _plant(alias).params == {"operating_point": "P-"}
+
+
+@pytest.mark.parametrize("op", POINTS)
+def test_pumps_are_clipped_to_their_range_and_the_integral_does_not_wind_up(op):
+    # Empty tanks and a 15 cm reference under pure integral action: the pump saturates at
+    # 10 V while the tank fills. With conditional integration the integral holds while the
+    # input is clipped, so the pump comes off 10 V by the time h1 crosses the reference; a
+    # wound-up integral (it grows by Ki·e·dt every second of the fill) would keep it
+    # pinned at 10 V well past the crossing.
+    body = _body(op, duration=600.0, control_start=0.0, x0=[0.0, 0.0, 0.0, 0.0],
+                 u0=[0.0, 0.0], disturbance={"type": "none"})
+    body["scenario"]["reference"] = [15.0, 0.0]
+    body["controller"] = {"type": "pid", "Ki": [[0.05, 0.0], [0.0, 0.0]]}
+    result = jobs.run_simulation(body)
+    u = np.asarray(result["u"])
+    h1 = np.asarray(result["y"])[:, 0]
+    assert np.all(u >= 0.0) and np.all(u <= 10.0)
+    saturated = np.nonzero(np.isclose(u[:, 0], 10.0))[0]
+    assert saturated.size > 10  # the pump did saturate during the fill
+    crossing = int(np.nonzero(h1 >= 15.0)[0][0])
+    assert saturated[-1] <= crossing  # off the limit by the crossing: no windup
+    assert _plant(op).summary()["input_limits"] == {"min": [0.0, 0.0], "max": [10.0, 10.0]}

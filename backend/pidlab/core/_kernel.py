@@ -69,7 +69,7 @@ def _tank_step(x, v, prm, dt, xn):  # pragma: no cover - compiled
 
 @njit(cache=True, nogil=True)
 def run_episode(  # pragma: no cover - compiled
-    kind, Phi, Gamma, H, prm, dt,
+    kind, Phi, Gamma, H, prm, u_lo, u_hi, dt,
     x0, u0, u_base, x_target, ref, dist, noise, k_on,
     Kp, Ki, Kd, Kx, u_min, u_max, saturate, anti_windup,
     learn, Jt, WP, WI, WD, eta,
@@ -79,7 +79,11 @@ def run_episode(  # pragma: no cover - compiled
     """Run one episode; learn the PID gains in place when ``learn``.
 
     Shapes: Phi (n, n), Gamma (n, p), H (q, n), ref/noise (N, q), dist (N, p),
-    Kp/Ki/Kd (p, q), Kx (p, n), Jt (p, q) = Ĵᵀ, WP/WI/WD (q,) diagonals.
+    Kp/Ki/Kd (p, q), Kx (p, n), Jt (p, q) = Ĵᵀ, WP/WI/WD (q,) diagonals;
+    u_lo/u_hi (p,) are the actuator's physical range: the applied input (command plus
+    disturbance) is clipped to it after the divergence checks, and while it is clipped
+    the PID integral is held (conditional integration), as with the controller's own
+    saturation when ``anti_windup``.
     Y (N, q) and U (N, p) are filled with the measured output and the applied input.
 
     Returns (status, k_end, cost): ``k_end`` is the number of valid rows in Y and U
@@ -167,11 +171,9 @@ def run_episode(  # pragma: no cover - compiled
                         acc = u_max[a]
                         clipped = True
                 u[a] = acc
-            if clipped and anti_windup:
-                # conditional integration: hold the integral while the command is clipped
-                for i in range(q):
-                    eI[i] = eI_prev[i] if k > k_on else 0.0
+            hold = clipped and anti_windup
         else:
+            hold = False
             for a in range(p):
                 u[a] = u0[a]
         for a in range(p):
@@ -180,7 +182,14 @@ def run_episode(  # pragma: no cover - compiled
                 return NON_FINITE, k, cost
             if abs(u[a]) > limit:
                 return INPUT_LIMIT, k, cost
+            if u[a] < u_lo[a] or u[a] > u_hi[a]:
+                u[a] = min(max(u[a], u_lo[a]), u_hi[a])
+                hold = hold or k >= k_on  # the actuator saturated: no windup either
             U[k, a] = u[a]
+        if hold:
+            # conditional integration: hold the integral while the input is clipped
+            for i in range(q):
+                eI[i] = eI_prev[i] if k > k_on else 0.0
         # advance the plant one sample
         if kind == KIND_QUADRUPLE_TANK:
             _tank_step(x, u, prm, dt, xn)

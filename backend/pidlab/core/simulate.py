@@ -133,8 +133,10 @@ def simulate(
     Y = np.zeros((N, q))
     U = np.zeros((N, p))
     limit = plant.divergence_limit
+    u_lo = km.u_lo if km.u_lo is not None else np.full(p, -np.inf)
+    u_hi = km.u_hi if km.u_hi is not None else np.full(p, np.inf)
     status, k_end, cost = _kernel.run_episode(
-        km.kind, km.Phi, km.Gamma, km.H, km.params, plant.dt,
+        km.kind, km.Phi, km.Gamma, km.H, km.params, u_lo, u_hi, plant.dt,
         scenario.x0, scenario.u0, u_base, x_target, ref, dist, noise, scenario.k_on,
         g.Kp, g.Ki, g.Kd, controller.K, u_min, u_max, sat is not None,
         sat.anti_windup if sat is not None else False,

@@ -41,6 +41,8 @@ class KernelModel:
         Output matrix, y = H x (every plant here has a linear read-out).
     params : (m,) array
         Physical parameters of a nonlinear plant (empty for linear ones).
+    u_lo, u_hi : (p,) arrays or None
+        The actuator's physical range; the applied input is clipped to it.
     """
 
     kind: int
@@ -48,6 +50,9 @@ class KernelModel:
     Gamma: np.ndarray
     H: np.ndarray
     params: np.ndarray = field(default_factory=lambda: np.zeros(0))
+    #: Physical actuator range (p,) each; None: unlimited.
+    u_lo: np.ndarray | None = None
+    u_hi: np.ndarray | None = None
 
 
 @dataclass(frozen=True)
@@ -155,7 +160,15 @@ class Plant(ABC):
             "n_states": self.n_states,
             "dt": self.dt,
             "linear": self.linear,
+            "input_limits": self.input_limits(),
         }
+
+    def input_limits(self) -> dict[str, list[float]] | None:
+        """The actuator range ``{"min": [...], "max": [...]}``, or None when unlimited."""
+        km = self.kernel_model()
+        if km.u_lo is None or km.u_hi is None:
+            return None
+        return {"min": km.u_lo.tolist(), "max": km.u_hi.tolist()}
 
 
 def as_matrix(value: Any, name: str, shape: tuple[int | None, int | None]) -> np.ndarray:

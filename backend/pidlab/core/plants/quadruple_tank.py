@@ -16,6 +16,7 @@ OUTLET = np.array([0.071, 0.057, 0.071, 0.057])  # a1..a4, cm²
 TANK_HEIGHT = 20.0  # cm
 DT = 1.0  # s
 SUBSTEPS = 10  # RK4 steps per sample
+PUMP_RANGE = (0.0, 10.0)  # V: a pump cannot run backwards
 
 
 @dataclass(frozen=True)
@@ -59,7 +60,10 @@ def tank_rhs(h: np.ndarray, v: np.ndarray, op: OperatingPoint) -> np.ndarray:
 
 
 class QuadrupleTank(Plant):
-    """Levels h1..h4 [cm] of four coupled tanks fed by two pumps [V]; outputs h1, h2."""
+    """Levels h1..h4 [cm] of four coupled tanks fed by two pumps [V]; outputs h1, h2.
+
+    Pump voltages are clipped to 0–10 V (the applied input a trajectory reports).
+    """
 
     id = "quadruple-tank"
     inputs = (Signal("pump 1", "V"), Signal("pump 2", "V"))
@@ -99,7 +103,8 @@ class QuadrupleTank(Plant):
             [*AREA, *OUTLET, G, k1, k2, g1, g2, TANK_HEIGHT, float(SUBSTEPS)], dtype=float
         )
         h = np.eye(2, 4)
-        return KernelModel(KIND_QUADRUPLE_TANK, np.eye(4), np.zeros((4, 2)), h, params)
+        return KernelModel(KIND_QUADRUPLE_TANK, np.eye(4), np.zeros((4, 2)), h, params,
+                           u_lo=np.full(2, PUMP_RANGE[0]), u_hi=np.full(2, PUMP_RANGE[1]))
 
     def steady_state(self, u0: np.ndarray) -> np.ndarray:
         k1, k2 = self.op.k
