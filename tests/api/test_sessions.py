@@ -54,7 +54,7 @@ def start(client: httpx.Client, body: dict[str, Any]) -> str:
     r = client.post("/api/sessions", json=body)
     assert r.status_code == 201, r.text
     created = r.json()
-    assert created["status"] in ("queued", "running")
+    assert created["status"] == "queued"
     return str(created["id"])
 
 

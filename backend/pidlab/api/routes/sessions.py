@@ -53,7 +53,8 @@ async def create_session(body: SessionRequest, manager: ManagerDep, identity: Id
                          core: CoreDep) -> Response:
     """Start a learning session; it is queued and runs in the background."""
     active = await core(_prepare_and_submit, manager, to_core(body), identity.id)
-    return JSONResponse({"id": active.id, "status": active.status}, status_code=201)
+    # the status it was created with; a short session may have ended by now already
+    return JSONResponse({"id": active.id, "status": "queued"}, status_code=201)
 
 
 def _prepare_and_submit(manager: SessionManager, body: dict[str, Any], owner: str) -> ActiveSession:
