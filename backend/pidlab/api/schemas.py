@@ -193,6 +193,38 @@ WeightSpec = Annotated[
 JsonValue = Annotated[Any, PlainValidator(_check_json), _Schema({})]
 
 
+# Example bodies for the OpenAPI page (and schemathesis's example phase).
+_J_EQ33 = [[8.3e-05, 6.3e-05], [-2.9e-04, 3.69e-04]]
+PROBE_EXAMPLES: Any = [
+    {"plant": "catamaran"},
+    {"plant": "catamaran", "u0": [10, 10], "delta_u": [20, 30], "settle_time": 4.0,
+     "spacing": 3.0},
+    {"plant": "quadruple-tank", "method": "least-squares", "repeats": 3,
+     "noise_std": [0.01, 0.01], "seed": 1},
+]
+SIMULATION_EXAMPLES: Any = [
+    {"plant": "catamaran"},
+    {"plant": "catamaran", "controller": {"type": "pid", "Kp": [[94.47, -128.88], [73.48, 164.43]],
+                                          "Kd": [[9.01, -11.94], [7.01, 15.23]]}},
+    {"plant": {"id": "quadruple-tank", "params": {"operating_point": "P+"}},
+     "controller": {"type": "none"}},
+]
+SESSION_EXAMPLES: Any = [
+    {"plant": "catamaran"},
+    {"plant": "catamaran", "weights": {"W_P": [100, 5000], "W_I": [0, 0], "W_D": [100, 1]},
+     "eta": 1.0, "jacobian": _J_EQ33, "max_episodes": 52},
+]
+CONVERGENCE_EXAMPLES: Any = [
+    {"plant": "catamaran", "eta": 1.0},
+    {"plant": "catamaran", "jacobian": _J_EQ33, "eta": 2000.0},
+]
+DESCRIBE_EXAMPLES: Any = [
+    {"plant": "quadruple-tank"},
+    {"plant": {"type": "state-space", "A": [[0, 1], [-2, -3]], "B": [[0], [1]], "C": [[1, 0]],
+               "dt": 0.05}},
+]
+
+
 class _Request(BaseModel):
     model_config = ConfigDict(extra="forbid", allow_inf_nan=False)
 
@@ -356,11 +388,17 @@ class ProbeFields(_Request):
 class ProbeRequest(ProbeFields):
     """``POST /api/probes``."""
 
+    model_config = ConfigDict(extra="forbid", allow_inf_nan=False,
+                              json_schema_extra={"examples": PROBE_EXAMPLES})
+
     plant: PlantSpec
 
 
 class SimulationRequest(_Request):
     """``POST /api/simulations``."""
+
+    model_config = ConfigDict(extra="forbid", allow_inf_nan=False,
+                              json_schema_extra={"examples": SIMULATION_EXAMPLES})
 
     plant: PlantSpec
     scenario: Scenario | None = None
@@ -384,6 +422,9 @@ class InitialGains(_Request):
 class SessionRequest(_Request):
     """``POST /api/sessions``: a learning session."""
 
+    model_config = ConfigDict(extra="forbid", allow_inf_nan=False,
+                              json_schema_extra={"examples": SESSION_EXAMPLES})
+
     plant: PlantSpec
     scenario: Scenario | None = None
     weights: Weights | None = None
@@ -402,6 +443,9 @@ class SessionRequest(_Request):
 class ConvergenceRequest(_Request):
     """``POST /api/convergence``: eq. 21 for a Jacobian estimate and a learning rate."""
 
+    model_config = ConfigDict(extra="forbid", allow_inf_nan=False,
+                              json_schema_extra={"examples": CONVERGENCE_EXAMPLES})
+
     plant: PlantSpec
     jacobian: JacobianMatrix | Literal["probe"] | None = None
     probe: ProbeFields | None = None
@@ -411,6 +455,9 @@ class ConvergenceRequest(_Request):
 
 class DescribeRequest(_Request):
     """``POST /api/plants/describe``."""
+
+    model_config = ConfigDict(extra="forbid", allow_inf_nan=False,
+                              json_schema_extra={"examples": DESCRIBE_EXAMPLES})
 
     plant: PlantSpec
 
