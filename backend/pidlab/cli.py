@@ -23,8 +23,10 @@ def _serve(args: argparse.Namespace) -> int:
 
     host = args.host or os.environ.get("PIDLAB_HOST") or "127.0.0.1"
     port = args.port or int(os.environ.get("PIDLAB_PORT") or 8000)
+    # Frames are JSON numbers that deflate poorly for their CPU cost on the event loop
+    # (measured: per-student stream time about halved without it in bench/lab_load.py).
     uvicorn.run("pidlab.api.main:create_app", factory=True, host=host, port=port,
-                log_level=args.log_level, proxy_headers=False)
+                log_level=args.log_level, proxy_headers=False, ws_per_message_deflate=False)
     return 0
 
 

@@ -177,13 +177,14 @@ def test_export_json_and_csv(client: httpx.Client) -> None:
     table = np.array(rows[1:], dtype=float)
     assert table.shape == (1501, 5)
     assert_allclose(table[:, 0], np.arange(1501) * 0.01, atol=1e-9)
-    # the best episode's trajectory, at full resolution: its decimated frame agrees
+    # the best episode's trajectory, at full resolution: its decimated frame (single
+    # precision, for display) agrees to float32 accuracy
     frames = read_stream_from(client, sid)
     best = next(f for f in frames if f["index"] == doc["best_episode"])
     t = np.array(best["t"])
     rows_at = np.rint(t / 0.01).astype(int)
-    assert_allclose(table[rows_at, 1:3], best["y"], rtol=1e-12)
-    assert_allclose(table[rows_at, 3:5], best["u"], rtol=1e-12)
+    assert_allclose(table[rows_at, 1:3], best["y"], rtol=1e-6, atol=1e-9)
+    assert_allclose(table[rows_at, 3:5], best["u"], rtol=1e-6, atol=1e-6)
 
 
 def read_stream_from(client: httpx.Client, sid: str) -> list[dict[str, Any]]:
@@ -277,8 +278,9 @@ def test_several_sessions_and_streams_at_once(serve: Callable[..., LiveServer]) 
 
 def test_slow_reader_is_dropped_without_slowing_others(serve: Callable[..., LiveServer]) -> None:
     server = serve(stream_queue_frames=16)
-    # long episodes (30001 samples each): producing a frame costs far more than reading one
-    body = {**LONG_SESSION, "max_episodes": 600, "scenario": {"duration": 300.0}}
+    # long episodes (15001 samples each): producing a frame costs far more than reading one;
+    # 1000 frames of ~16 kB are several times what the kernel's socket buffers can hold
+    body = {**LONG_SESSION, "max_episodes": 1000, "scenario": {"duration": 150.0}}
     client = server.client()
     sid = start(client, body)
     url = f"{server.ws}/api/sessions/{sid}/stream"
@@ -286,23 +288,22 @@ def test_slow_reader_is_dropped_without_slowing_others(serve: Callable[..., Live
     # the server's send buffer (a few MB), then its queue of 16 frames on the server.
     # (No keep-alive pings from this client: it would give up on a pong stuck behind
     # the frames it does not read.)
-    # (about 300 frames in all on this machine's loopback)
     sock = socket.socket()
     sock.setsockopt(socket.SOL_SOCKET, socket.SO_RCVBUF, 16384)
     sock.connect(("127.0.0.1", int(server.url.rsplit(":", 1)[1])))
     with connect(url, sock=sock, max_queue=1, ping_interval=None) as slow:
         slow.recv()
         fast = read_stream(server, sid)  # meanwhile another reader gets every frame, live
-        assert len(fast) == 601 and fast[-1]["status"] == "max_episodes"
+        assert len(fast) == 1001 and fast[-1]["status"] == "max_episodes"
         doc = wait_until_done(client, sid)  # and the session ran to its end unhindered
-        assert len(doc["episodes"]) == 600
+        assert len(doc["episodes"]) == 1000
         received = 1
         with pytest.raises(ConnectionClosed) as closed:
             for _ in slow:
                 received += 1
     assert closed.value.rcvd is not None and closed.value.rcvd.code == 1013
     assert "too slow" in closed.value.rcvd.reason
-    assert received < 600
+    assert received < 1000
     assert read_stream(server, sid) == fast  # reconnecting catches up from the store
 
 

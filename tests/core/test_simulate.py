@@ -146,7 +146,7 @@ def test_noisy_closed_loop_runs_are_identical_for_one_seed():
 
 
 @pytest.mark.parametrize(("n", "max_points", "expected"),
-                         [(10, None, None), (10, 10, None), (10, 20, None), (11, 3, [0, 5, 10]),
+                         [(10, 10, None), (10, 20, None), (11, 3, [0, 5, 10]),
                           (1501, 300, "300-endpoints")])
 def test_decimation_keeps_first_and_last(n, max_points, expected):
     idx = decimation(n, max_points)
@@ -158,3 +158,16 @@ def test_decimation_keeps_first_and_last(n, max_points, expected):
         assert np.all(np.diff(kept) > 0)
     else:
         assert kept.tolist() == expected
+
+
+def test_frames_are_decimated_single_precision_and_full_runs_are_not():
+    result = jobs.run_simulation({"plant": "catamaran"})
+    body = {"plant": "catamaran", "jacobian": "probe", "max_episodes": 1}
+    record = next(iter(jobs.prepare_session(body)))
+    frame = record.to_frame()
+    full = record.trajectory.to_dict()
+    assert len(frame["t"]) == 300 and len(full["t"]) == 1501
+    assert frame["y"].dtype == np.float32 and full["y"].dtype == np.float64
+    idx = decimation(1501, 300)
+    assert_allclose(frame["y"], full["y"][idx], rtol=1e-6, atol=1e-9)
+    assert np.asarray(result["y"]).dtype == np.float64

@@ -10,6 +10,7 @@ from typing import Any
 import numpy as np
 
 from pidlab.core.controllers import Controller, Gains
+from pidlab.core.errors import ParameterError
 from pidlab.core.plants.base import Plant
 from pidlab.core.scenario import Scenario
 from pidlab.core.simulate import LearningLaw, Trajectory, simulate
@@ -61,16 +62,23 @@ def convergence(jacobian_true: np.ndarray, jacobian_est: np.ndarray, eta: float)
         (0 when some μ has Re μ ≤ 0: no η converges); ``eigenvalues`` of J Ĵᵀ as
         ``[re, im]`` pairs; ``verdict`` in plain words.
     """
-    m = jacobian_true @ jacobian_est.T
-    mu = np.linalg.eigvals(m)
-    rho = float(np.max(np.abs(1.0 - eta * mu)))
-    scale = float(np.max(np.abs(mu))) if mu.size else 0.0
-    tiny = np.abs(mu) <= 1e-12 * max(scale, 1e-300)
-    live = mu[~tiny]
-    if live.size == 0 or np.any(live.real <= 0):
-        eta_max = 0.0
-    else:
-        eta_max = float(np.min(2.0 * live.real / np.abs(live) ** 2))
+    with np.errstate(all="ignore"):
+        m = jacobian_true @ jacobian_est.T
+        mu = np.linalg.eigvals(m) if np.isfinite(m).all() else np.array([np.inf])
+        rho = float(np.max(np.abs(1.0 - eta * mu)))
+        scale = float(np.max(np.abs(mu))) if mu.size else 0.0
+        tiny = np.abs(mu) <= 1e-12 * max(scale, 1e-300)
+        live = mu[~tiny]
+        if live.size == 0 or np.any(live.real <= 0):
+            eta_max = 0.0
+        else:
+            eta_max = float(np.min(2.0 * live.real / np.abs(live) ** 2))
+    if not (np.isfinite(mu).all() and np.isfinite(rho) and np.isfinite(eta_max)):
+        raise ParameterError(
+            "the Jacobian or η is so extreme that I − η J Ĵᵀ cannot be computed in floating "
+            "point; check the Jacobian's units and η",
+            ("jacobian",),
+        )
     rho_text = f"1 − {1 - rho:.3g}" if 0.999 < rho < 1 else f"{rho:.4g}"
     if eta_max == 0.0 and live.size and np.any(live.real <= 0):
         verdict = ("J Ĵᵀ has an eigenvalue with a non-positive real part: the estimated Jacobian "

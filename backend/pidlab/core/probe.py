@@ -15,6 +15,9 @@ from pidlab.core.simulate import simulate
 
 PROBE_METHODS = ("one-step", "least-squares")
 MAX_REPEATS = 50
+#: Smallest probe step relative to the operating point: below it the plant's own drift
+#: and rounding swamp the one-sample response.
+MIN_STEP = 1e-6
 
 
 @dataclass(frozen=True)
@@ -84,6 +87,12 @@ def make_plan(plant: Plant, spec: dict[str, Any]) -> ProbePlan:
         j = int(np.nonzero(delta_u == 0)[0][0])
         raise ParameterError(f"delta_u[{j}] is zero: every input needs a non-zero probe step",
                              ("delta_u", j))
+    tiny = np.abs(delta_u) < MIN_STEP * np.maximum(1.0, np.abs(u0))
+    if np.any(tiny):
+        j = int(np.nonzero(tiny)[0][0])
+        raise ParameterError(
+            f"delta_u[{j}] is too small to measure: use at least {MIN_STEP:g} × max(1, |u0[{j}]|)",
+            ("delta_u", j))
     settle_time = _number(get("settle_time", d["settle_time"]), "settle_time")
     spacing = _number(get("spacing", d["spacing"]), "spacing")
     if not np.isfinite(settle_time) or settle_time < 0:
@@ -135,11 +144,21 @@ def run_probe(plant: Plant, plan: ProbePlan) -> ProbeResult:
     y = traj.y
     dy = y[k_pulse + 1] - y[k_pulse]  # (n_pulses, q)
     du = pulses[k_pulse]  # (n_pulses, p)
-    if plan.method == "one-step":
-        jac = (dy[:p] / plan.delta_u[:, None]).T
-    else:
-        sol, *_ = np.linalg.lstsq(du, dy, rcond=None)  # dy ≈ du @ Jᵀ
-        jac = sol.T
+    # A response at the level of rounding error says nothing about the plant.
+    floor = 1e-9 * max(1.0, float(np.abs(y).max()))
+    for j in range(p):
+        if np.abs(dy[j::p]).max() < floor:
+            raise ParameterError(
+                f"delta_u[{j}] is too small: the outputs' response to it is lost in rounding "
+                "error (or input " f"{j} does not reach any output within one sample)",
+                ("delta_u", j),
+            )
+    with np.errstate(all="ignore"):
+        if plan.method == "one-step":
+            jac = (dy[:p] / plan.delta_u[:, None]).T
+        else:
+            sol, *_ = np.linalg.lstsq(du, dy, rcond=None)  # dy ≈ du @ Jᵀ
+            jac = sol.T
     true_j = plant.exact_jacobian(plan.u0)
     return ProbeResult(
         jacobian=np.asarray(jac, dtype=float), y0=y[k_pulse[0]], y_after=y[k_pulse[:p] + 1],

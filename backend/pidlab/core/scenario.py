@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 from dataclasses import dataclass, field
+from functools import cached_property
 from typing import Any
 
 import numpy as np
@@ -84,8 +85,13 @@ class Scenario:
         """Reference (N, q), disturbance (N, p) and measurement noise (N, q) of one episode.
 
         The noise is drawn from ``numpy.random.default_rng(seed)``, so every episode of a
-        session, and every run with the same seed, sees the same noise.
+        session, and every run with the same seed, sees the same noise. Computed once per
+        scenario (a session repeats it); the arrays are read-only by convention.
         """
+        return self._signals
+
+    @cached_property
+    def _signals(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         t = self.times()
         q = self.reference.shape[0]
         ref = np.broadcast_to(self.reference, (t.shape[0], q)).copy()
@@ -128,6 +134,7 @@ def make_scenario(plant: Plant, spec: dict[str, Any] | None) -> Scenario:
         With ``loc`` relative to the scenario object (callers prefix ``"scenario"``).
     """
     spec = dict(spec or {})
+    spec.pop("name", None)  # the label of a default scenario (e.g. "paper-wave"), informative only
     base = plant.defaults()["scenario"]
     unknown = set(spec) - set(base)
     if unknown:

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 from dataclasses import dataclass
+from functools import lru_cache
 from typing import Any
 
 import numpy as np
@@ -60,14 +61,20 @@ class Trajectory:
     u0: np.ndarray
 
     def to_dict(self, max_points: int | None = None) -> dict[str, Any]:
-        """``{"t", "y", "u"}``; decimated to at most ``max_points`` samples when given."""
+        """``{"t", "y", "u"}``: full resolution, or for display (``max_points`` given)
+        decimated to at most that many samples and in single precision, which is plenty
+        for a plot and halves what a WebSocket frame carries."""
+        if max_points is None:
+            return {"t": self.t, "y": self.y, "u": self.u}
         idx = decimation(self.t.shape[0], max_points)
-        return {"t": self.t[idx], "y": self.y[idx], "u": self.u[idx]}
+        return {"t": self.t[idx], "y": self.y[idx].astype(np.float32),
+                "u": self.u[idx].astype(np.float32)}
 
 
-def decimation(n: int, max_points: int | None) -> np.ndarray | slice:
+@lru_cache(maxsize=64)
+def decimation(n: int, max_points: int) -> np.ndarray | slice:
     """Indices keeping at most ``max_points`` of ``n`` samples, first and last included."""
-    if max_points is None or n <= max_points:
+    if n <= max_points:
         return slice(None)
     return np.unique(np.linspace(0, n - 1, max_points).round().astype(int))
 

@@ -115,7 +115,8 @@ class QuadrupleTank(Plant):
         flow1 = g1 * k1 * v1 + flow3
         flow2 = g2 * k2 * v2 + flow4
         flows = np.array([flow1, flow2, flow3, flow4])
-        h = (flows / OUTLET) ** 2 / (2 * G)
+        with np.errstate(over="ignore"):  # absurd voltages overflow to inf, then clip to full
+            h = (flows / OUTLET) ** 2 / (2 * G)
         return np.asarray(np.clip(h, 0.0, TANK_HEIGHT), dtype=float)
 
     def linearization(self, u0: np.ndarray | None = None) -> LinearModel:

@@ -19,6 +19,8 @@ from pidlab.core.plants.base import (
 
 MAX_STATES = 50
 MAX_SIGNALS = 10
+#: Larger model entries are a units problem, and overflow the discretisation or the LQR.
+MAX_ENTRY = 1e9
 
 
 class StateSpacePlant(Plant):
@@ -51,6 +53,10 @@ class StateSpacePlant(Plant):
                 "sample later (J = CΓ)",
                 ("D",),
             )
+        for name, mat in (("A", a), ("B", b), ("C", c)):
+            if np.abs(mat).max(initial=0.0) > MAX_ENTRY:
+                raise ParameterError(f"{name} has entries beyond ±{MAX_ENTRY:g}: rescale the model's "
+                                     "units", (name,))
         dt_raw = spec.get("dt")
         if dt_raw is None:
             raise ParameterError("dt (the sample time in seconds) is required", ("dt",))
