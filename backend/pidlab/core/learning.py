@@ -90,6 +90,10 @@ def convergence(jacobian_true: np.ndarray, jacobian_est: np.ndarray, eta: float)
     elif rho < 1:
         verdict = (f"ρ = {rho_text} < 1: learning converges for η = {eta:g} "
                    f"(any 0 < η < {eta_max:.4g} does).")
+        if rho > 0.999:
+            verdict += (" ρ this close to 1 means each correction of eq. 15 alone removes only a "
+                        "sliver of the error; in the gain updates (eqs. 27-31) the weights W and "
+                        "the error signals scale the step further.")
     else:
         verdict = (f"ρ = {rho_text} ≥ 1: η = {eta:g} is too large and learning would diverge; "
                    f"choose 0 < η < {eta_max:.4g}.")
