@@ -124,3 +124,42 @@ def test_lqr_without_a_stabilising_solution_is_a_located_error():
         jobs.run_simulation({"plant": plant,
                              "controller": {"type": "lqr", "Q": np.eye(2).tolist(), "R": [[1.0]]}})
     assert info.value.loc == ("controller", "Q")
+
+
+@pytest.mark.parametrize("anti_windup", [True, False])
+def test_anti_windup_holds_the_integral_while_saturated(anti_windup):
+    # First-order lag y⁺ = 0.99 y + 0.01 u, a unit reference and an integral gain large
+    # enough to hit the ±1.5 limit while y rises. Conditional integration leaves the limit
+    # by the time y reaches the reference; a wound-up integral stays on it well past that,
+    # and overshoots more.
+    body = {
+        "plant": {"type": "state-space", "A": [[0.99]], "B": [[0.01]], "C": [[1.0]], "dt": 1.0,
+                  "domain": "discrete"},
+        "scenario": {"duration": 600.0, "control_start": 0.0, "reference": [1.0]},
+        "controller": {"type": "pid", "Ki": [[0.02]], "u_min": [-1.5], "u_max": [1.5],
+                       "anti_windup": anti_windup},
+    }
+    result = jobs.run_simulation(body)
+    y = np.asarray(result["y"])[:, 0]
+    u = np.asarray(result["u"])[:, 0]
+    saturated = np.nonzero(np.isclose(u, 1.5))[0]
+    crossing = int(np.nonzero(y >= 1.0)[0][0])
+    assert saturated.size > 10
+    if anti_windup:
+        assert saturated[-1] <= crossing
+    else:
+        assert saturated[-1] > crossing + 5
+
+
+def test_anti_windup_reduces_overshoot():
+    def overshoot(flag):
+        body = {
+            "plant": {"type": "state-space", "A": [[0.99]], "B": [[0.01]], "C": [[1.0]], "dt": 1.0,
+                      "domain": "discrete"},
+            "scenario": {"duration": 600.0, "control_start": 0.0, "reference": [1.0]},
+            "controller": {"type": "pid", "Ki": [[0.02]], "u_min": [-1.5], "u_max": [1.5],
+                           "anti_windup": flag},
+        }
+        return float(np.asarray(jobs.run_simulation(body)["y"]).max() - 1.0)
+
+    assert overshoot(True) < overshoot(False)
