@@ -277,15 +277,16 @@ def test_several_sessions_and_streams_at_once(serve: Callable[..., LiveServer]) 
 
 
 def test_slow_reader_is_dropped_without_slowing_others(serve: Callable[..., LiveServer]) -> None:
-    server = serve(stream_queue_frames=16)
-    # long episodes (15001 samples each): producing a frame costs far more than reading one;
-    # 1000 frames of ~16 kB are several times what the kernel's socket buffers can hold
-    body = {**LONG_SESSION, "max_episodes": 1000, "scenario": {"duration": 150.0}}
+    server = serve(stream_queue_frames=64)
+    # long episodes (19901 samples each): producing a frame costs far more than reading one,
+    # and 64 frames of slack let the live reader ride out a busy machine; 1000 frames of
+    # ~16 kB are several times what the slow reader's socket buffers can hold
+    body = {**LONG_SESSION, "max_episodes": 1000, "scenario": {"duration": 199.0}}
     client = server.client()
     sid = start(client, body)
     url = f"{server.ws}/api/sessions/{sid}/stream"
     # the slow client reads one frame, then nothing: its small socket buffer fills, then
-    # the server's send buffer (a few MB), then its queue of 16 frames on the server.
+    # the server's send buffer (a few MB), then its queue of 64 frames on the server.
     # (No keep-alive pings from this client: it would give up on a pong stuck behind
     # the frames it does not read.)
     sock = socket.socket()
