@@ -136,18 +136,24 @@ def test_learning_streams_episodes_and_ends_with_comparison(
 
 def test_stop_ends_a_running_session(lab: tuple[Page, Recorder]) -> None:
     page, rec = lab
-    # A long session (300 s episodes, 600 of them: seconds of work) with a small η so that it
-    # neither diverges nor settles early: there is time to press Stop.
-    page.get_by_label("Duration [s]").fill("300")
+    # A long session with a small η so that it neither diverges nor settles early: the
+    # quadruple tank (RK4 between samples) with 10000 s episodes, 1000 of them, is about ten
+    # seconds of work here, so there is time to press Stop. (Catamaran sessions are over
+    # within a second or two of being started.)
+    plant = page.get_by_label("Plant", exact=True)
+    options = plant.locator("option").all_inner_texts()
+    plant.select_option(label=next(o for o in options if o.lower().startswith("quadruple")))
+    expect(page.get_by_label("W_P h1")).to_be_visible()
+    page.get_by_label("Duration [s]").fill("10000")
     page.get_by_label("η (learning rate)").fill("0.05")
-    _start(page, episodes=600)
+    _start(page, episodes=1000)
     expect(page.locator("[data-episode-count]")).not_to_have_text("—", timeout=30_000)
     stop = page.get_by_role("button", name="Stop", exact=True)
     expect(stop).to_be_enabled()
     stop.click()
     status = _wait_end(page, re.compile(r"^stopped$"))
     assert status == "stopped"
-    assert len(_episode_frames(rec)) < 600
+    assert len(_episode_frames(rec)) < 1000
     expect(page.get_by_role("button", name="Start learning")).to_be_enabled()
     assert rec.console_errors == []
 
