@@ -132,7 +132,6 @@ def test_settings_from_env(tmp_path) -> None:  # type: ignore[no-untyped-def]
     assert s.bucket_size == 15.0
     assert s.allowed_origins == ("https://a.example", "http://b.example:8080")
     assert s.access_code == "secret-code" and s.instructor_code is None
-    assert s.effective_instructor_code == "secret-code"
     assert "secret-code" not in repr(s)
     defaults = Settings.from_env({"XDG_DATA_HOME": str(tmp_path / "xdg")})
     assert defaults.data_dir == tmp_path / "xdg" / "pidlab"

@@ -14,7 +14,6 @@ from starlette.requests import HTTPConnection
 from pidlab.api.middleware import IDENTITY_SCOPE_KEY
 from pidlab.service.identity import Credentials, Identity
 from pidlab.service.sessions import SessionManager
-from pidlab.service.settings import Settings
 from pidlab.service.store import Store
 
 T = TypeVar("T")
@@ -40,11 +39,6 @@ def _core(conn: HTTPConnection) -> CoreRunner:
     return core
 
 
-def _settings(conn: HTTPConnection) -> Settings:
-    settings: Settings = conn.app.state.settings
-    return settings
-
-
 def _store(conn: HTTPConnection) -> Store:
     store: Store = conn.app.state.store
     return store
@@ -65,7 +59,6 @@ def _identity(conn: HTTPConnection) -> Identity:
     return identity
 
 
-SettingsDep = Annotated[Settings, Depends(_settings)]
 StoreDep = Annotated[Store, Depends(_store)]
 ManagerDep = Annotated[SessionManager, Depends(_manager)]
 CredentialsDep = Annotated[Credentials, Depends(_credentials)]

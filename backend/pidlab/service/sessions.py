@@ -79,7 +79,6 @@ class ActiveSession:
     last_flush: float = 0.0
     end_reason: str | None = None
     gone: bool = False
-    started_at: float | None = None
 
     def best(self) -> tuple[int, float] | None:
         best = self.summary.get("best_episode")
@@ -282,7 +281,7 @@ class SessionManager:
             if a.gone:
                 return
             a.status = "running"
-            a.started_at = a.updated_at = self._clock()
+            a.updated_at = self._clock()
             a.last_flush = started
             self.store.record_progress(a.id, updated_at=a.updated_at, status="running")
         try:

@@ -62,11 +62,6 @@ class Settings:
         return self.burst if self.burst is not None else max(1.0, 3.0 * self.rate)
 
     @property
-    def effective_instructor_code(self) -> str | None:
-        """The instructor credential: ``PIDLAB_INSTRUCTOR_CODE``, else the access code."""
-        return self.instructor_code or self.access_code
-
-    @property
     def database_path(self) -> Path:
         """Where the SQLite database lives."""
         return self.data_dir / "pidlab.sqlite3"

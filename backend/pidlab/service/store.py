@@ -64,9 +64,6 @@ CREATE TABLE IF NOT EXISTS identities (
 );
 """
 
-ACTIVE_STATUSES = ("queued", "running")
-
-
 def new_id() -> str:
     """An unguessable id: 24 random bytes (192 bits), URL-safe."""
     return secrets.token_urlsafe(24)
@@ -112,7 +109,6 @@ class SessionRow(SessionSummary):
 
     summary: dict[str, Any]
     document: dict[str, Any] | None
-    has_best_trajectory: bool
 
 
 @dataclass(frozen=True)
@@ -353,8 +349,7 @@ class Store:
         """The stored session, or ``None``."""
         with self._read() as conn:
             row = conn.execute(
-                f"SELECT {_SUMMARY_COLUMNS}, summary, document,"
-                " best_trajectory IS NOT NULL AS has_traj FROM sessions WHERE id = ?",
+                f"SELECT {_SUMMARY_COLUMNS}, summary, document FROM sessions WHERE id = ?",
                 (session_id,),
             ).fetchone()
         if row is None:
@@ -364,7 +359,6 @@ class Store:
             **s.__dict__,
             summary=loads(row["summary"]),
             document=loads(row["document"]) if row["document"] is not None else None,
-            has_best_trajectory=bool(row["has_traj"]),
         )
 
     def session_owner(self, session_id: str) -> str | None:

@@ -38,27 +38,6 @@ _ALIASES = {"P-": "P-", "P−": "P-", "p-": "P-", "minimum-phase": "P-", "P+": "
             "non-minimum-phase": "P+"}
 
 
-def tank_rhs(h: np.ndarray, v: np.ndarray, op: OperatingPoint) -> np.ndarray:
-    """dh/dt of the four tanks (the equations of PAPER.md §8), levels floored at 0.
-
-    Parameters
-    ----------
-    h : (4,) array, levels [cm]
-    v : (2,) array, pump voltages [V]
-    """
-    k1, k2 = op.k
-    g1, g2 = op.gamma
-    q = OUTLET * np.sqrt(2 * G * np.maximum(h, 0.0))
-    return np.array(
-        [
-            (-q[0] + q[2] + g1 * k1 * v[0]) / AREA[0],
-            (-q[1] + q[3] + g2 * k2 * v[1]) / AREA[1],
-            (-q[2] + (1 - g2) * k2 * v[1]) / AREA[2],
-            (-q[3] + (1 - g1) * k1 * v[0]) / AREA[3],
-        ]
-    )
-
-
 class QuadrupleTank(Plant):
     """Levels h1..h4 [cm] of four coupled tanks fed by two pumps [V]; outputs h1, h2.
 
