@@ -257,7 +257,7 @@ def test_delete_a_running_session(server: LiveServer) -> None:
         if client.get("/api/health").json()["running"] == 0:
             break
     assert client.get("/api/health").json()["running"] == 0
-    assert server.app.state.store.episodes(sid) == []  # nothing written after the delete
+    assert server.app.state.store.sessions.episodes(sid) == []  # nothing written after the delete
 
 
 def test_several_sessions_and_streams_at_once(serve: Callable[..., LiveServer]) -> None:

@@ -15,6 +15,7 @@ from pidlab.api.schemas import UNION_TAGS
 from pidlab.core.errors import PidlabError
 from pidlab.encoding import NonFiniteError
 from pidlab.service.limits import LimitExceeded
+from pidlab.service.store import QuotaExceeded
 
 log = logging.getLogger("pidlab.api")
 
@@ -88,6 +89,11 @@ async def _limit(request: Request, exc: Exception) -> Response:
     return problem(429, exc.message, {"Retry-After": str(exc.retry_after)})
 
 
+async def _quota(request: Request, exc: Exception) -> Response:
+    assert isinstance(exc, QuotaExceeded)
+    return problem(exc.status, exc.message)
+
+
 async def _non_finite(request: Request, exc: Exception) -> Response:
     log.warning("a result held a non-finite number: %s (%s %s)", exc, request.method,
                 request.url.path)
@@ -104,4 +110,5 @@ def install(app: FastAPI) -> None:
     app.add_exception_handler(RequestValidationError, _validation)
     app.add_exception_handler(PidlabError, _pidlab)
     app.add_exception_handler(LimitExceeded, _limit)
+    app.add_exception_handler(QuotaExceeded, _quota)
     app.add_exception_handler(NonFiniteError, _non_finite)

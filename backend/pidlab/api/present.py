@@ -41,7 +41,7 @@ def plant_label(spec: Any) -> str:
 
 def owner_names(store: Store, credentials: Credentials, owners: list[str]) -> dict[str, str]:
     """Display name of each owner: the name it chose, else its short label."""
-    names = store.display_names(owners)
+    names = store.names.many(owners)
     return {o: names.get(o) or credentials.label(o) for o in set(owners)}
 
 

@@ -136,7 +136,7 @@ class SessionManager:
         self._workers: list[threading.Thread] = []
         self._closing = False
         self._mean_seconds = 2.0
-        self.recovered = store.recover_interrupted(
+        self.recovered = store.sessions.recover_interrupted(
             now=clock(), running_reason=REASON_DIED_RUNNING, queued_reason=REASON_DIED_QUEUED
         )
         if self.recovered:
@@ -161,7 +161,7 @@ class SessionManager:
             with a.lock:
                 if not a.gone:
                     return self._live_view(a)
-        row = self.store.get_session(session_id)
+        row = self.store.sessions.get(session_id)
         return None if row is None else stored_view(row, self.store)
 
     def overlay(self, session_id: str) -> tuple[str, int, float | None, float] | None:
@@ -205,8 +205,8 @@ class SessionManager:
                     f"The server is busy: {len(self._queue)} sessions are already waiting. "
                     "Try again shortly.", self._retry_after(len(self._queue) + 1),
                 )
-            self.store.create_session(a.id, owner=owner, plant=a.plant, created_at=now,
-                                      summary=a.summary)
+            self.store.sessions.create(a.id, owner=owner, plant=a.plant, created_at=now,
+                                       summary=a.summary)
             self._active[a.id] = a
             self._queue.append(a)
             if len(self._workers) < self.settings.max_running:
@@ -253,11 +253,13 @@ class SessionManager:
             with a.lock:
                 a.gone = True
                 a.run.stop()
-                deleted = self.store.delete_session(session_id)
+                deleted = self.store.sessions.delete(session_id)
             a.hub.close(end_frame("stopped", REASON_DELETED))
             a.ended.set()
-            return deleted
-        return self.store.delete_session(session_id)
+        else:
+            deleted = self.store.sessions.delete(session_id)
+        self.store.db.reclaim()  # give the freed pages back to the file system
+        return deleted
 
     # -- running -------------------------------------------------------------------
     def _worker(self) -> None:
@@ -283,7 +285,7 @@ class SessionManager:
             a.status = "running"
             a.updated_at = self._clock()
             a.last_flush = started
-            self.store.record_progress(a.id, updated_at=a.updated_at, status="running")
+            self.store.sessions.save(a.id, updated_at=a.updated_at, status="running")
         try:
             for record in a.run:
                 episode = record.to_dict()
@@ -323,8 +325,8 @@ class SessionManager:
 
     def _flush(self, a: ActiveSession) -> None:
         """Commit buffered episodes (caller holds ``a.lock``)."""
-        self.store.record_progress(a.id, updated_at=a.updated_at, episodes=a.pending,
-                                   summary=a.summary, best=a.best())
+        self.store.sessions.save(a.id, updated_at=a.updated_at, episodes=a.pending,
+                                 progress=a.summary, best=a.best())
         a.stored_summary = a.summary
         a.stored += len(a.pending)
         a.pending = []
@@ -338,13 +340,11 @@ class SessionManager:
                 return
             a.status, a.reason, a.summary = status, reason, summary
             a.updated_at = self._clock()
-            doc = jobs.session_document(a.id, status=status, reason=reason,
-                                        episodes=list(a.episodes), summary=summary)
             try:
-                self.store.finish_session(
+                self.store.sessions.save(
                     a.id, status=status, reason=reason, updated_at=a.updated_at,
-                    episodes=a.pending, document=doc, best_trajectory=trajectory,
-                    summary=summary, best=a.best(),
+                    episodes=a.pending, best_trajectory=trajectory, progress=summary,
+                    best=a.best(),
                 )
             except Exception:  # e.g. a non-finite number in the core's results
                 log.exception("could not store the end of session %s", a.id[:8])
@@ -353,10 +353,9 @@ class SessionManager:
                 a.episodes = a.episodes[: a.stored]
                 a.pending = []
                 try:  # what was stored before is known to be storable
-                    self.store.finish_session(
+                    self.store.sessions.save(
                         a.id, status=status, reason=reason, updated_at=a.updated_at,
-                        episodes=[], document=None, best_trajectory=None,
-                        summary=a.stored_summary, best=None,
+                        best_trajectory=None, progress=a.stored_summary,
                     )
                 except Exception:
                     log.exception("could not mark session %s failed", a.id[:8])
@@ -403,11 +402,8 @@ def end_frame(status: str, reason: str | None) -> str:
 
 def stored_view(row: SessionRow, store: Store) -> SessionView:
     """A stored session's view: its final document, or one rebuilt from its summary."""
-    if row.document is not None:
-        doc = row.document
-    else:
-        doc = jobs.session_document(row.id, status=row.status, reason=row.reason,
-                                    episodes=store.episodes(row.id), summary=row.summary)
+    doc = jobs.session_document(row.id, status=row.status, reason=row.reason,
+                                episodes=store.sessions.episodes(row.id), summary=row.summary)
     plant = row.plant if isinstance(row.plant, dict) else {"id": str(row.plant), "name": ""}
     return SessionView(row.id, row.owner, plant, row.status, row.reason, row.created_at,
                        row.updated_at, row.n_episodes, row.best_cost, doc)

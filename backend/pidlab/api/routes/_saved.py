@@ -38,7 +38,7 @@ def _run_and_encode(
         return dumps(result)
     result_id = new_id()
     saved = {**result, "id": result_id}
-    store.save_result(kind, result_id, owner=identity.id, plant=plant_label(body["plant"]),
+    store.results.save(kind, result_id, owner=identity.id, plant=plant_label(body["plant"]),
                       created_at=time.time(), result=saved)
     return dumps(saved)
 
@@ -59,7 +59,7 @@ async def run(
 
 def _listing(kind: ResultKind, store: Store, credentials: Credentials, identity: Identity,
              everyone: bool, limit: int) -> list[dict[str, Any]]:
-    items = store.list_results(kind, owner=None if everyone else identity.id, limit=limit)
+    items = store.results.recent(kind, owner=None if everyone else identity.id, limit=limit)
     names = owner_names(store, credentials, [i.owner for i in items])
     plants = _plant_names()
     return [
@@ -84,18 +84,23 @@ async def listing(kind: ResultKind, store: Store, credentials: Credentials, iden
 
 async def fetch(kind: ResultKind, result_id: str, store: Store) -> Response:
     """One saved result exactly as it was returned, or 404."""
-    found = await run_in_threadpool(store.get_result, kind, result_id)
+    found = await run_in_threadpool(store.results.get, kind, result_id)
     if found is None:
         return problem(404, f"no saved {kind} with this id")
     return RawJSONResponse(found[1].encode())
 
 
+def _delete(store: Store, kind: ResultKind, result_id: str) -> None:
+    store.results.delete(kind, result_id)
+    store.db.reclaim()  # give the freed pages back to the file system
+
+
 async def delete(kind: ResultKind, result_id: str, store: Store, identity: Identity) -> Response:
     """Delete a saved result: its owner or an instructor only."""
-    found = await run_in_threadpool(store.get_result, kind, result_id)
-    if found is None:
+    owner = await run_in_threadpool(store.results.owner, kind, result_id)
+    if owner is None:
         return problem(404, f"no saved {kind} with this id")
-    if found[0].owner != identity.id and not identity.instructor:
+    if owner != identity.id and not identity.instructor:
         return problem(403, f"only the person who saved this {kind} may delete it")
-    await run_in_threadpool(store.delete_result, kind, result_id)
+    await run_in_threadpool(_delete, store, kind, result_id)
     return Response(status_code=204)

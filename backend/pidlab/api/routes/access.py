@@ -31,7 +31,7 @@ def failure_limiter() -> RateLimiter:
 def _me(store: Store, credentials: Credentials, identity: Identity) -> dict[str, object]:
     return {
         "label": identity.label,
-        "name": store.display_name(identity.id),
+        "name": store.names.get(identity.id),
         "access_required": credentials.access_required,
         "authorized": identity.authorized,
         "instructor": identity.instructor,
@@ -86,6 +86,6 @@ async def set_name(body: NameRequest, store: StoreDep, credentials: CredentialsD
     """Set the display name the instructor's view shows (null or empty clears it)."""
     if not identity.authorized:
         return problem(401, "this server needs the access code: send it to POST /api/access")
-    await run_in_threadpool(store.set_display_name, identity.id, clean_name(body.name),
+    await run_in_threadpool(store.names.set, identity.id, clean_name(body.name),
                             now=time.time())
     return JSONResponse(await run_in_threadpool(_me, store, credentials, identity))

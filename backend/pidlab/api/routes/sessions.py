@@ -63,7 +63,7 @@ def _prepare_and_submit(manager: SessionManager, body: dict[str, Any], owner: st
 
 def _listing(manager: SessionManager, credentials: Credentials, identity: Identity,
              everyone: bool, limit: int) -> list[dict[str, Any]]:
-    rows = manager.store.list_sessions(owner=None if everyone else identity.id, limit=limit)
+    rows = manager.store.sessions.recent(owner=None if everyone else identity.id, limit=limit)
     names = owner_names(manager.store, credentials, [r.owner for r in rows])
     items = []
     for r in rows:
@@ -132,7 +132,7 @@ async def stop_session(session_id: str, manager: ManagerDep, credentials: Creden
                responses={**_NOT_FOUND, 403: {"model": Problem}})
 async def delete_session(session_id: str, manager: ManagerDep, identity: IdentityDep) -> Response:
     """Delete a session and its episodes (its owner, or an instructor)."""
-    owner = await run_in_threadpool(manager.store.session_owner, session_id)
+    owner = await run_in_threadpool(manager.store.sessions.owner, session_id)
     if owner is None:
         return problem(404, _NO_SUCH)
     if owner != identity.id and not identity.instructor:
@@ -200,7 +200,7 @@ def _export(manager: SessionManager, credentials: Credentials, identity: Identit
     if what == "episodes":
         return download(episodes_csv(view.document), f"{stem}-episodes.csv",
                         "text/csv; charset=utf-8")
-    trajectory = manager.store.best_trajectory(session_id)
+    trajectory = manager.store.sessions.best_trajectory(session_id)
     if trajectory is None:
         if view.status in ("queued", "running"):
             return problem(409, "the best episode's trajectory is saved when the session ends; "

@@ -109,7 +109,7 @@ async def _stream_live(websocket: WebSocket, manager: SessionManager, session_id
                        hub: Hub, gone: asyncio.Task[None], settings: Settings) -> None:
     n_stored, backlog, sub = hub.subscribe(settings.stream_queue_frames)
     try:
-        stored = await run_in_threadpool(manager.store.frames, session_id, n_stored) \
+        stored = await run_in_threadpool(manager.store.sessions.frames, session_id, n_stored) \
             if n_stored else []
         for text in (*stored, *backlog):
             if gone.done():
@@ -134,11 +134,11 @@ async def _stream_live(websocket: WebSocket, manager: SessionManager, session_id
 
 
 async def _stream_stored(websocket: WebSocket, manager: SessionManager, session_id: str) -> None:
-    row = await run_in_threadpool(manager.store.get_session, session_id)
+    row = await run_in_threadpool(manager.store.sessions.get, session_id)
     if row is None:
         await websocket.close(code=CLOSE_NOT_FOUND, reason="no session with this id")
         return
-    frames = await run_in_threadpool(manager.store.frames, session_id)
+    frames = await run_in_threadpool(manager.store.sessions.frames, session_id)
     for text in frames:
         await _send(websocket, text)
     await websocket.send_text(end_frame(row.status, row.reason))

@@ -1,0 +1,258 @@
+"""Sessions and their episodes: one INSERT path for episodes, one UPDATE path for sessions."""
+
+from __future__ import annotations
+
+import sqlite3
+from collections.abc import Iterator, Sequence
+from dataclasses import dataclass
+from typing import TYPE_CHECKING, Any
+
+from pidlab.core.status import SessionStatus
+from pidlab.encoding import dumps, loads
+
+if TYPE_CHECKING:
+    from pidlab.service.store.db import Database
+
+#: The session-summary fields that change while a session runs; the rest is its setup.
+PROGRESS_KEYS = frozenset({"gains", "best_episode", "best_cost", "comparison"})
+
+#: Frames read from the database per page when replaying a stream.
+FRAME_PAGE = 64
+
+
+def split_summary(summary: dict[str, Any]) -> tuple[dict[str, Any], dict[str, Any]]:
+    """(setup, progress) of a core session summary: written once, and per flush."""
+    setup = {k: v for k, v in summary.items() if k not in PROGRESS_KEYS}
+    progress = {k: v for k, v in summary.items() if k in PROGRESS_KEYS}
+    return setup, progress
+
+
+def _text(obj: Any) -> str:
+    return dumps(obj).decode()
+
+
+class _Unset:
+    pass
+
+
+UNSET: Any = _Unset()
+
+
+@dataclass(frozen=True)
+class EpisodeRow:
+    """One finished episode as stored: cost, gains and the (decimated) stream frame."""
+
+    index: int
+    cost: float
+    gains: dict[str, Any]
+    frame: str
+
+
+@dataclass(frozen=True)
+class SessionSummary:
+    """The small columns of a session, enough for a listing."""
+
+    id: str
+    owner: str
+    plant: Any
+    status: str
+    reason: str | None
+    created_at: float
+    updated_at: float
+    n_episodes: int
+    best_cost: float | None
+    best_episode: int | None
+
+
+@dataclass(frozen=True)
+class SessionRow(SessionSummary):
+    """Everything stored about a session except its episodes.
+
+    ``summary`` is the core's session summary (request, convergence, best gains...)
+    as of the last write: the setup written at creation, updated by the last progress.
+    """
+
+    summary: dict[str, Any]
+
+
+_SUMMARY_COLUMNS = (
+    "id, owner, plant, status, reason, created_at, updated_at, n_episodes, best_cost, best_episode"
+)
+
+
+def _summary(row: sqlite3.Row) -> SessionSummary:
+    return SessionSummary(
+        id=row["id"],
+        owner=row["owner"],
+        plant=loads(row["plant"]),
+        status=row["status"],
+        reason=row["reason"],
+        created_at=row["created_at"],
+        updated_at=row["updated_at"],
+        n_episodes=row["n_episodes"],
+        best_cost=row["best_cost"],
+        best_episode=row["best_episode"],
+    )
+
+
+class SessionRepository:
+    """The ``sessions`` and ``episodes`` tables."""
+
+    def __init__(self, db: Database) -> None:
+        self._db = db
+
+    def create(self, session_id: str, *, owner: str, plant: Any, created_at: float,
+               summary: dict[str, Any]) -> None:
+        """Insert a new ``queued`` session with its setup (written once, here)."""
+        setup, progress = split_summary(summary)
+        with self._db.write() as conn:
+            conn.execute(
+                "INSERT INTO sessions (id, owner, plant, status, reason, created_at, updated_at,"
+                " setup, progress) VALUES (?, ?, ?, ?, NULL, ?, ?, ?, ?)",
+                (session_id, owner, _text(plant), SessionStatus.QUEUED.value, created_at,
+                 created_at, _text(setup), _text(progress)),
+            )
+
+    def save(
+        self,
+        session_id: str,
+        *,
+        updated_at: float,
+        episodes: Sequence[EpisodeRow] = (),
+        status: SessionStatus | str | None = None,
+        reason: str | None = UNSET,
+        progress: dict[str, Any] | None = None,
+        best: tuple[int, float] | None = None,
+        best_trajectory: Any | None = UNSET,
+    ) -> None:
+        """Append episodes and update whatever is given, in one transaction.
+
+        The only write path of both tables after creation: flushes, status changes and
+        the end of a session all come here. ``progress`` is the summary's changing part
+        (:data:`PROGRESS_KEYS`); other summary keys are ignored (they are the setup).
+        """
+        sets = ["updated_at = ?"]
+        args: list[Any] = [updated_at]
+        if episodes:
+            sets.append("n_episodes = n_episodes + ?")
+            args.append(len(episodes))
+        if status is not None:
+            sets.append("status = ?")
+            args.append(str(status))
+        if reason is not UNSET:
+            sets.append("reason = ?")
+            args.append(reason)
+        if progress is not None:
+            sets.append("progress = ?")
+            args.append(_text({k: v for k, v in progress.items() if k in PROGRESS_KEYS}))
+        if best is not None:
+            sets += ["best_episode = ?", "best_cost = ?"]
+            args += [best[0], best[1]]
+        if best_trajectory is not UNSET:
+            sets.append("best_trajectory = ?")
+            args.append(None if best_trajectory is None else _text(best_trajectory))
+        rows = [(session_id, e.index, e.cost, _text(e.gains), e.frame) for e in episodes]
+        with self._db.write() as conn:
+            if rows:
+                conn.executemany(
+                    "INSERT INTO episodes (session_id, idx, cost, gains, frame)"
+                    " VALUES (?, ?, ?, ?, ?)", rows)
+            conn.execute(f"UPDATE sessions SET {', '.join(sets)} WHERE id = ?",
+                         (*args, session_id))
+
+    def recover_interrupted(self, *, now: float, running_reason: str, queued_reason: str) -> int:
+        """Mark sessions left ``running``/``queued`` by a dead server as ``failed``."""
+        n = 0
+        with self._db.write() as conn:
+            for status, reason in ((SessionStatus.RUNNING, running_reason),
+                                   (SessionStatus.QUEUED, queued_reason)):
+                n += conn.execute(
+                    "UPDATE sessions SET status = ?, reason = ?, updated_at = ? WHERE status = ?",
+                    (SessionStatus.FAILED.value, reason, now, status.value),
+                ).rowcount
+        return n
+
+    def get(self, session_id: str) -> SessionRow | None:
+        """The stored session, or ``None``."""
+        with self._db.read() as conn:
+            row = conn.execute(
+                f"SELECT {_SUMMARY_COLUMNS}, setup, progress FROM sessions WHERE id = ?",
+                (session_id,),
+            ).fetchone()
+        if row is None:
+            return None
+        return SessionRow(**_summary(row).__dict__,
+                          summary={**loads(row["setup"]), **loads(row["progress"])})
+
+    def owner(self, session_id: str) -> str | None:
+        """Who owns the session, or ``None`` if there is no such session."""
+        with self._db.read() as conn:
+            row = conn.execute("SELECT owner FROM sessions WHERE id = ?", (session_id,)).fetchone()
+        return None if row is None else str(row["owner"])
+
+    def best_trajectory(self, session_id: str) -> Any | None:
+        """The best episode's full trajectory, stored when the session ended."""
+        with self._db.read() as conn:
+            row = conn.execute(
+                "SELECT best_trajectory FROM sessions WHERE id = ?", (session_id,)
+            ).fetchone()
+        if row is None or row["best_trajectory"] is None:
+            return None
+        return loads(row["best_trajectory"])
+
+    def episodes(self, session_id: str) -> list[dict[str, Any]]:
+        """The stored episodes as ``{"index", "cost", "gains"}``, in order."""
+        with self._db.read() as conn:
+            rows = conn.execute(
+                "SELECT idx, cost, gains FROM episodes WHERE session_id = ? ORDER BY idx",
+                (session_id,),
+            ).fetchall()
+        return [{"index": r["idx"], "cost": r["cost"], "gains": loads(r["gains"])} for r in rows]
+
+    def frames(self, session_id: str, limit: int = -1, *, after: int = 0) -> list[str]:
+        """Stored stream frames (JSON text) of episodes with index > ``after``, in order."""
+        with self._db.read() as conn:
+            rows = conn.execute(
+                "SELECT frame FROM episodes WHERE session_id = ? AND idx > ? ORDER BY idx"
+                " LIMIT ?", (session_id, after, limit),
+            ).fetchall()
+        return [str(r["frame"]) for r in rows]
+
+    def frame_pages(self, session_id: str, *, count: int,
+                    page: int = FRAME_PAGE) -> Iterator[list[tuple[int, str]]]:
+        """The first ``count`` frames (all if negative) as pages of (index, frame).
+
+        Each page is one short query (keyset pagination on the primary key), so a reader
+        of a long session holds at most one page in memory and no read transaction stays
+        open between pages.
+        """
+        after, left = 0, count
+        while left != 0:
+            size = page if left < 0 else min(page, left)
+            with self._db.read() as conn:
+                rows = conn.execute(
+                    "SELECT idx, frame FROM episodes WHERE session_id = ? AND idx > ?"
+                    " ORDER BY idx LIMIT ?", (session_id, after, size),
+                ).fetchall()
+            if not rows:
+                return
+            yield [(int(r["idx"]), str(r["frame"])) for r in rows]
+            after = int(rows[-1]["idx"])
+            left = left - len(rows) if left > 0 else left
+
+    def recent(self, *, owner: str | None, limit: int) -> list[SessionSummary]:
+        """Sessions newest first; only ``owner``'s unless ``owner`` is ``None``."""
+        where, args = ("WHERE owner = ?", [owner]) if owner is not None else ("", [])
+        with self._db.read() as conn:
+            rows = conn.execute(
+                f"SELECT {_SUMMARY_COLUMNS} FROM sessions {where}"
+                " ORDER BY created_at DESC, rowid DESC LIMIT ?",
+                (*args, limit),
+            ).fetchall()
+        return [_summary(r) for r in rows]
+
+    def delete(self, session_id: str) -> bool:
+        """Delete a session and its episodes; ``False`` if it did not exist."""
+        with self._db.write() as conn:
+            conn.execute("DELETE FROM episodes WHERE session_id = ?", (session_id,))
+            return conn.execute("DELETE FROM sessions WHERE id = ?", (session_id,)).rowcount > 0
