@@ -26,6 +26,7 @@ from typing import Any
 import control
 import numpy as np
 
+from pidlab.core.controllers import Controller, Gains
 from pidlab.core.errors import ParameterError
 from pidlab.core.loop import (
     LinearLaw,
@@ -137,7 +138,8 @@ def lqi(plant: Plant, sp: SampledPlant, spec: dict[str, Any]) -> LinearLaw:
     """LQR with integral action: dlqr of the model augmented with z⁺ = z + Δt (r − y).
 
     ``Q`` weighs the plant state (n×n), ``Q_I`` the integrals (q×q; default H Q Hᵀ's
-    diagonal, each integral weighted like its output), ``R`` the inputs. u = u* − K_x (x − x*) − K_z z on the true state.
+    diagonal, each integral weighted like its output), ``R`` the inputs.
+    u = u* − K_x (x − x*) − K_z z on the true state.
     """
     q0, r0 = default_weights(plant)
     n, p, q, dt = sp.n, sp.p, sp.q, sp.dt
@@ -192,3 +194,20 @@ def lqg(plant: Plant, sp: SampledPlant, spec: dict[str, Any],
 def sampled_spectral_radius(sp: SampledPlant, law: LinearLaw) -> float:
     """Spectral radius of the closed loop of ``law`` on the sampled plant."""
     return spectral_radius(close_loop(sp, law).A)
+
+
+def engine_controller(sp: SampledPlant, law: LinearLaw) -> Controller:
+    """The engine's :class:`~pidlab.core.controllers.Controller` for an lqr or lqi design.
+
+    The engine runs u = u_base + K_P e + K_I e_I + K_D e_d − K_x (x − x_target) with
+    e_I(t_n) = e_I(t_{n−1}) + Δt e(t_n) and (x_target, u_base) = (x*, u*). The integral of
+    the LQI, z(t_n) = e_I(t_n) − Δt e(t_n), so −K_z z = −K_z e_I + Δt K_z e: K_P = Δt K_z,
+    K_I = −K_z. An lqg needs an observer inside the loop, which the engine does not run.
+    """
+    if law.kind == "lqr":
+        return Controller("lqr", Gains.zeros(sp.p, sp.q), law.K_x, None, dict(law.design))
+    if law.kind == "lqi":
+        kz = -law.C_c
+        return Controller("lqr", Gains(sp.dt * kz, -kz, np.zeros((sp.p, sp.q))), law.K_x, None,
+                          dict(law.design))
+    raise ParameterError(f"the engine cannot run a {law.kind} controller yet", ("type",))
