@@ -21,6 +21,7 @@ from pidlab.api.middleware import GateMiddleware
 from pidlab.api.responses import JSONResponse
 from pidlab.api.routes import (
     access,
+    analysis,
     convergence,
     health,
     plants,
@@ -99,7 +100,7 @@ def create_app(settings: Settings | None = None) -> FastAPI:
                        limiter=RateLimiter(settings.rate, settings.bucket_size))
     app.add_middleware(GZipMiddleware, minimum_size=1024, compresslevel=6)
     for module in (health, plants, probes, simulations, convergence, sessions, stream, access,
-                   vendor):
+                   analysis, vendor):
         app.include_router(module.router)
 
     @app.api_route("/api/{path:path}", methods=["GET", "POST", "PUT", "PATCH", "DELETE"],

@@ -26,7 +26,8 @@ MAX_NAME = 100
 #: Tags of the unions below; the 422 handler leaves them out of error locations.
 UNION_TAGS = frozenset(
     {"plant-id", "plant-with-params", "state-space-model", "no-disturbance", "wave-disturbance",
-     "step-disturbance", "no-controller", "pid-controller", "lqr-controller"}
+     "step-disturbance", "no-controller", "pid-controller", "lqr-controller",
+     "lqi-controller", "lqg-controller"}  # the last two: api/analysis_schema.py
 )
 
 SessionStatus = Literal["queued", "running", "converged", "max_episodes", "stopped", "diverged",

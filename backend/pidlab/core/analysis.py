@@ -355,6 +355,9 @@ def margins(sp: SampledPlant, law: LinearLaw, stable: bool) -> tuple[dict[str, A
 def analyse(plant: Plant, sp: SampledPlant, law: LinearLaw, steps: bool = True) -> dict[str, Any]:
     """The closed-loop analysis document of ``law`` on the sampled plant (JSON-ready, finite)."""
     loop = close_loop(sp, law)
+    if not np.isfinite(loop.A).all():
+        raise ParameterError("the closed-loop matrix overflows: the gains or the model are too "
+                             "large to analyse", ("controller",))
     eig = eigen_table(loop.A, sp.dt) if loop.A.size else []
     rho = max((row["abs"] for row in eig), default=0.0)
     stable = rho < 1.0 - TOLERANCE
@@ -371,8 +374,19 @@ def analyse(plant: Plant, sp: SampledPlant, law: LinearLaw, steps: bool = True) 
         verdict = (f"unstable: the largest closed-loop eigenvalue has |z| = {rho:.6g} ≥ 1 − "
                    f"{TOLERANCE:g}; deviations grow by about ×e every "
                    f"{(1 / growth if growth > 0 else math.inf):.3g} {unit}")
-    margin, sens = margins(sp, law, stable)
-    step = step_responses(plant, sp, loop) if (stable and steps) else None
+    try:
+        margin, sens = margins(sp, law, stable)
+    except (np.linalg.LinAlgError, ValueError, ArithmeticError) as exc:
+        why = f"margins could not be computed for this loop: {exc}"
+        margin, sens = {"input": None, "output": None, "note": why}, None
+    step, step_why = None, None
+    if stable and steps:
+        try:
+            step = step_responses(plant, sp, loop)
+        except (np.linalg.LinAlgError, ValueError, ArithmeticError) as exc:
+            step_why = f"step responses could not be computed for this loop: {exc}"
+    elif not stable:
+        step_why = "unstable loop: the step responses grow without bound"
     return {
         "plant": {"id": plant.id, "name": plant.name, "linearized": sp.linearized,
                   "operating_point": {"u0": sp.u0.tolist()} if sp.linearized else None,
@@ -390,8 +404,7 @@ def analyse(plant: Plant, sp: SampledPlant, law: LinearLaw, steps: bool = True) 
         "verdict": verdict,
         "continuous": continuous_reference(plant, sp, law),
         "step": step,
-        "step_note": None if step is not None else (
-            "unstable loop: the step responses grow without bound" if not stable else None),
+        "step_note": step_why,
         "margins": margin,
         "sensitivity": sens,
         "sensitivity_note": None if sens is not None else margin["note"],
