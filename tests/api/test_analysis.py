@@ -92,3 +92,21 @@ def test_a_loop_that_cannot_be_formed_is_422_naming_the_field(
     res = _post(client, {"plant": "catamaran", "controller": controller})
     assert res.status_code == 422, res.text
     assert res.json()["detail"][0]["loc"] == loc
+
+
+def test_measured_boundary_beside_eq21(client: httpx.Client) -> None:
+    res = client.post("/api/convergence/boundary", json={"plant": "catamaran", "eta": 10.0})
+    assert res.status_code == 200, res.text
+    doc = orjson.loads(res.content)
+    measured, eq21 = doc["measured"], doc["convergence"]
+    assert measured["inside"] is False and "outside the boundary" in measured["verdict"]
+    # η = 10 diverges (issue 9: in episode 20); the boundary lies below it, above the paper's η = 1
+    assert 1.0 <= measured["eta_boundary"] < 10.0
+    assert measured["trials"][0] == {"eta": 10.0, "diverged": True, "episode": 20,
+                                     "episodes": 19, "status": "diverged"}
+    assert eq21["eta_max"] > 1e6 and "neither guarantees nor rules out" in eq21["label"]
+
+
+def test_measured_boundary_refuses_a_bad_session_body(client: httpx.Client) -> None:
+    res = client.post("/api/convergence/boundary", json={"plant": "catamaran", "eta": -1})
+    assert res.status_code == 422 and res.json()["detail"][0]["loc"] == ["body", "eta"]

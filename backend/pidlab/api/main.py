@@ -22,6 +22,7 @@ from pidlab.api.responses import JSONResponse
 from pidlab.api.routes import (
     access,
     analysis,
+    boundary,
     convergence,
     health,
     plants,
@@ -99,8 +100,8 @@ def create_app(settings: Settings | None = None) -> FastAPI:
     app.add_middleware(GateMiddleware, settings=settings, credentials=credentials,
                        limiter=RateLimiter(settings.rate, settings.bucket_size))
     app.add_middleware(GZipMiddleware, minimum_size=1024, compresslevel=6)
-    for module in (health, plants, probes, simulations, convergence, sessions, stream, access,
-                   analysis, vendor):
+    for module in (health, plants, probes, simulations, boundary, convergence, sessions, stream,
+                   access, analysis, vendor):
         app.include_router(module.router)
 
     @app.api_route("/api/{path:path}", methods=["GET", "POST", "PUT", "PATCH", "DELETE"],

@@ -15,6 +15,11 @@ from pidlab.core.plants.base import Plant
 from pidlab.core.scenario import Scenario
 from pidlab.core.simulate import LearningLaw, Trajectory, simulate
 
+#: What eq. 21 is, and what it does not promise (shown beside ρ and η_max).
+EQ21_LABEL = ("eq. 21 is the paper's condition for correcting the output with unit weights "
+              "(ρ(I − η J Ĵᵀ) < 1); it ignores W and the size of the signals, so it neither "
+              "guarantees nor rules out convergence of the gain learning; the measured "
+              "boundary does.")
 #: An episode whose cost exceeds this multiple of the first episode's cost has diverged.
 COST_BLOWUP = 1e4
 FRAME_POINTS = 300
@@ -83,26 +88,29 @@ def convergence(jacobian_true: np.ndarray, jacobian_est: np.ndarray, eta: float)
     if eta_max == 0.0 and live.size and np.any(live.real <= 0):
         verdict = ("J Ĵᵀ has an eigenvalue with a non-positive real part: the estimated Jacobian "
                    "points the wrong way for some output direction, and no learning rate "
-                   "converges. Check the signs of Ĵ.")
+                   "converges in eq. 21. Check the signs of Ĵ.")
     elif np.any(tiny):
         verdict = (f"ρ = {rho_text}: J Ĵᵀ is singular (fewer effective inputs than outputs, or a "
                    "degenerate Ĵ), so some output direction cannot be corrected.")
     elif rho < 1:
-        verdict = (f"ρ = {rho_text} < 1: learning converges for η = {eta:g} "
-                   f"(any 0 < η < {eta_max:.4g} does).")
+        verdict = (f"ρ = {rho_text} < 1: the output correction of eq. 21 converges for η = {eta:g} "
+                   f"(any 0 < η < {eta_max:.4g} satisfies it). This is not a promise about the "
+                   "gain learning, which the weights W and the signals also scale: see the "
+                   "measured boundary.")
         if rho > 0.999:
             verdict += (" ρ this close to 1 means each correction of eq. 15 alone removes only a "
-                        "sliver of the error; in the gain updates (eqs. 27-31) the weights W and "
-                        "the error signals scale the step further.")
+                        "sliver of the error.")
     else:
-        verdict = (f"ρ = {rho_text} ≥ 1: η = {eta:g} is too large and learning would diverge; "
-                   f"choose 0 < η < {eta_max:.4g}.")
+        verdict = (f"ρ = {rho_text} ≥ 1: η = {eta:g} is outside eq. 21's range 0 < η < "
+                   f"{eta_max:.4g} for the output correction. This does not by itself mean the "
+                   "gain learning diverges: see the measured boundary.")
     return {
         "spectral_radius": rho,
         "eta_max": eta_max,
         "eta": eta,
         "eigenvalues": [[float(z.real), float(z.imag)] for z in mu],
         "verdict": verdict,
+        "label": EQ21_LABEL,
     }
 
 
