@@ -239,3 +239,24 @@ def test_a_loop_that_cannot_be_formed_names_the_field(controller, loc):
     with pytest.raises(PidlabError) as err:
         analysis.analyse_request({"plant": "catamaran", "controller": controller})
     assert err.value.loc == loc
+
+
+def test_engine_controllers_are_read_as_the_engine_runs_them():
+    """A PID, the eq. 36 LQR and an LQI mapped onto the engine give the loops built above."""
+    from pidlab.core import baselines
+    from pidlab.core.loop import sampled_plant
+
+    plant = get_plant("catamaran")
+    sp = sampled_plant(plant)
+    pid = make_controller(plant, PID_EQ40)
+    direct = analysis.analyse_request({"plant": "catamaran", "controller": PID_EQ40})
+    summary = analysis.stability_summary(plant, np.zeros(2), pid)
+    assert summary["spectral_radius"] == pytest.approx(direct["spectral_radius"], rel=1e-12)
+    assert summary["disk_margin_output"] == pytest.approx(direct["margins"]["output"]["disk_margin"])
+    lqr = analysis.stability_summary(plant, np.zeros(2), make_controller(plant, None))
+    assert lqr["spectral_radius"] == pytest.approx(max(abs(np.linalg.eigvals(PHI - GAMMA @ K_EQ36))))
+    law = analysis.law_for(plant, sp, {"type": "lqi"})
+    mapped = analysis.stability_summary(plant, np.zeros(2), baselines.engine_controller(sp, law))
+    z_law = np.linalg.eigvals(analysis.close_loop(sp, law).A)
+    z_mapped = np.array([complex(*row["z"]) for row in mapped["eigenvalues"]])
+    assert_allclose(sorted_eig(z_mapped), sorted_eig(z_law), atol=1e-9)
