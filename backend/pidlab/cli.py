@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import argparse
-import os
 import secrets
 import sys
 from datetime import datetime, timezone
@@ -19,15 +18,30 @@ KINDS = ("probe", "simulation", "session")
 
 
 def _serve(args: argparse.Namespace) -> int:
-    import uvicorn
+    from pidlab.service.settings import Settings, SettingsError
 
-    host = args.host or os.environ.get("PIDLAB_HOST") or "127.0.0.1"
-    port = args.port or int(os.environ.get("PIDLAB_PORT") or 8000)
-    # Frames are JSON numbers that deflate poorly for their CPU cost on the event loop
-    # (measured: per-student stream time about halved without it in bench/lab_load.py).
-    uvicorn.run("pidlab.api.main:create_app", factory=True, host=host, port=port,
-                log_level=args.log_level, proxy_headers=False, ws_per_message_deflate=False)
+    # One source: the PIDLAB_* environment, with --host/--port on top.
+    flags = {name: value for name, value in (("host", args.host), ("port", args.port))
+             if value is not None}
+    try:
+        settings = Settings.from_env(**flags)
+    except SettingsError as err:
+        print(f"pidlab serve: {err}", file=sys.stderr)
+        return 2
+    from pidlab.server import serve
+
+    serve(settings, log_level=args.log_level)
     return 0
+
+
+def _port(text: str) -> int:
+    try:
+        port = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"must be a whole number, got {text!r}") from None
+    if not 1 <= port <= 65535:
+        raise argparse.ArgumentTypeError(f"must be between 1 and 65535, got {port}")
+    return port
 
 
 def run_spec(spec: dict[str, Any], progress: Any = None) -> dict[str, Any]:
@@ -89,7 +103,7 @@ def build_parser() -> argparse.ArgumentParser:
     sub = parser.add_subparsers(dest="command", required=True)
     serve = sub.add_parser("serve", help="start the dashboard and the API")
     serve.add_argument("--host", default=None, help="bind address (default $PIDLAB_HOST or 127.0.0.1)")
-    serve.add_argument("--port", type=int, default=None, help="port (default $PIDLAB_PORT or 8000)")
+    serve.add_argument("--port", type=_port, default=None, help="port (default $PIDLAB_PORT or 8000)")
     serve.add_argument("--log-level", default="info",
                        choices=["critical", "error", "warning", "info", "debug"])
     serve.set_defaults(func=_serve)
