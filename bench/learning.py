@@ -4,7 +4,7 @@ Run: ``python bench/learning.py [--repeats 7]``. Prints both medians and their r
 (goal: the core at least 20× faster). Both are measured in the same run, since the
 machines are noisy and absolute times are not comparable between runs.
 
-``numpy_reference_session`` is the plain numpy implementation of PAPER.md §2-3 the
+``numpy_reference_session`` is the plain numpy implementation of docs/paper.md §2-3 the
 benchmark compares against; tests/core/test_learning.py also checks the core's
 gains and costs against it, so it must stay a straightforward reading of the paper.
 """
@@ -19,7 +19,7 @@ from typing import Any
 import numpy as np
 from scipy.linalg import expm
 
-# PAPER.md §6 and §7, written out here so the reference shares no code with pidlab.
+# docs/paper.md §6 and §7, written out here so the reference shares no code with pidlab.
 A = np.array([[0, 1, 0, 0], [-109.21, -4.19, -5.69, -0.24], [0, 0, 0, 1], [-26.45, -3.54, -94.10, -6.43]])
 B = np.array([[0, 0], [1.68, 1.30], [0, 0], [-5.91, 7.61]])
 C = np.array([[1.0, 0, 0, 0], [0, 0, 1.0, 0]])

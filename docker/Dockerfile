@@ -8,6 +8,7 @@
 # BASE_IMAGE may be any glibc Linux image that has python3 (>= 3.10) with its venv
 # module, or a bare Debian/Ubuntu image: python3 + python3-venv are then installed
 # with apt in the first step. See docs/instructors.md.
+# Build context: the repository root, filtered by docker/Dockerfile.dockerignore.
 ARG BASE_IMAGE=python:3.12-slim
 FROM ${BASE_IMAGE}
 
@@ -43,28 +44,26 @@ RUN set -eu; \
     mkdir -p /data /opt/pidlab; \
     chown 10001:10001 /data
 
-# 2. Dependencies, in their own layer: only pyproject.toml is copied, with a stub
-#    package, so editing the code does not reinstall numpy/scipy/numba.
+# 2. Dependencies, in their own layer, pinned by requirements.lock (scripts/lock.sh
+#    regenerates it): images built on different days get the same numpy, numba and
+#    plotly, and editing the code does not reinstall them.
 WORKDIR /src
-COPY pyproject.toml /src/pyproject.toml
+COPY requirements.lock /src/requirements.lock
 RUN --mount=type=secret,id=ca,required=false \
     set -eu; \
     if [ -f /run/secrets/ca ]; then export PIP_CERT=/run/secrets/ca; fi; \
-    mkdir -p backend/pidlab frontend; \
-    : > backend/pidlab/__init__.py; : > frontend/.keep; : > README.md; \
     pip install --upgrade pip; \
-    pip install /src; \
-    pip uninstall -y pidlab; \
-    rm -rf /src/backend /src/frontend /src/README.md
+    pip install -r /src/requirements.lock
 
 # 3. The code itself.
-COPY README.md /src/README.md
+COPY pyproject.toml README.md /src/
 COPY backend /src/backend
 COPY frontend /src/frontend
 RUN --mount=type=secret,id=ca,required=false \
     set -eu; \
     if [ -f /run/secrets/ca ]; then export PIP_CERT=/run/secrets/ca; fi; \
     pip install --no-deps --force-reinstall /src; \
+    pip check; \
     cd /; rm -rf /src; \
     pidlab --help >/dev/null
 

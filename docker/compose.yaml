@@ -23,7 +23,7 @@ services:
       PIDLAB_PORT: "8000"
       # Ask students for a class code before they can use the API:
       # PIDLAB_ACCESS_CODE: choose-a-class-code
-      # The instructor's own code (defaults to the access code):
+      # The instructor's own code (set it explicitly; the access code is not one):
       # PIDLAB_INSTRUCTOR_CODE: choose-an-instructor-code
       # Limits (defaults shown):
       # PIDLAB_MAX_RUNNING: "2"

@@ -4,7 +4,8 @@
 source "$(dirname "$0")/_setup.sh"
 
 # System packages: Debian's Chromium for the browser tests, podman/runc/debootstrap for
-# the image test (shared/CONTAINERS.md). Installed only when missing.
+# the image test (built from a local debootstrap base: no image registry is reachable).
+# Installed only when missing.
 need=()
 command -v chromium >/dev/null 2>&1 || need+=(chromium)
 command -v podman >/dev/null 2>&1 || need+=(podman)
@@ -18,7 +19,7 @@ if [ ${#need[@]} -gt 0 ]; then
     "${need[@]}" ca-certificates fonts-liberation >/dev/null
 fi
 
-install_pidlab "[test]"
+install_pidlab test
 cd "$ROOT"
 echo "==> ruff"
 "$VENV/bin/ruff" check backend tests bench

@@ -1,6 +1,6 @@
 /** Plant defaults read from the plant document, with the paper's catamaran values as a fallback. */
 
-/** Lim & Chung's published numbers for the catamaran (PAPER.md §5, §7). */
+/** Lim & Chung's published numbers for the catamaran (docs/paper.md §5, §7). */
 export const PAPER = {
   eq33: [[0.000083, 0.000063], [-0.00029, 0.000369]],
   eq40: {

@@ -24,7 +24,7 @@ def test_without_codes_everything_is_open_and_nobody_is_instructor(server: LiveS
     assert alice.post("/api/access", json={"code": "x", "role": "instructor"}).status_code == 401
     sid = alice.post("/api/sessions", json={"plant": "catamaran", "max_episodes": 1}).json()["id"]
     wait_until_done(alice, sid)
-    assert bob.delete(f"/api/sessions/{sid}").status_code == 403  # API.md: owner only
+    assert bob.delete(f"/api/sessions/{sid}").status_code == 403  # docs/api.md: owner only
 
 
 def test_access_code_gates_the_api(serve: Callable[..., LiveServer]) -> None:

@@ -18,7 +18,7 @@ from pidlab.api.routes.vendor import plotly_path
 
 from .support import LiveServer
 
-# PAPER.md §6 (corrected eq. 34) and §5, written out independently of pidlab.core.
+# docs/paper.md §6 (corrected eq. 34) and §5, written out independently of pidlab.core.
 A = np.array([[0, 1, 0, 0], [-109.21, -4.19, -5.69, -0.24], [0, 0, 0, 1],
               [-26.45, -3.54, -94.10, -6.43]])
 B = np.array([[0, 0], [1.68, 1.30], [0, 0], [-5.91, 7.61]])
@@ -41,7 +41,7 @@ PHI, GAMMA = zoh(A, B, DT)
 
 def reference_probe(u0: np.ndarray, delta_u: np.ndarray, settle: float, spacing: float
                     ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """PAPER.md §5 by hand: from rest, one-sample pulses, Ĵ_ij = Δy_i / Δu_j."""
+    """docs/paper.md §5 by hand: from rest, one-sample pulses, Ĵ_ij = Δy_i / Δu_j."""
     p = len(u0)
     k_pulse = [int(round((settle + j * spacing) / DT)) for j in range(p)]
     n = k_pulse[-1] + int(round(spacing / DT)) + 1

@@ -66,7 +66,7 @@ def test_paper_session_end_to_end(server: LiveServer) -> None:
     frames = read_stream(server, sid)
     doc = wait_until_done(client, sid)
 
-    # the same learning written as a plain numpy loop (bench/learning.py, PAPER.md §2-3);
+    # the same learning written as a plain numpy loop (bench/learning.py, docs/paper.md §2-3);
     # ten episodes of it (the loop is slow), gains carried over from episode to episode
     costs, kp, ki, kd = bench.numpy_reference_session(episodes=10)
     assert doc["status"] == "max_episodes" and isinstance(doc["reason"], str)
@@ -77,13 +77,13 @@ def test_paper_session_end_to_end(server: LiveServer) -> None:
     assert_allclose(tenth["Kd"], kd, rtol=1e-7)
     assert_allclose(tenth["Ki"], ki, atol=1e-12)
     all_costs = [e["cost"] for e in doc["episodes"]]
-    assert all_costs[-1] < all_costs[0] / 10  # PAPER.md §7: more than tenfold
+    assert all_costs[-1] < all_costs[0] / 10  # docs/paper.md §7: more than tenfold
 
     best = min(doc["episodes"], key=lambda e: e["cost"])
     assert doc["best_episode"] == best["index"]
     assert doc["comparison"] is not None
     pid, lqr = doc["comparison"]["pid"], doc["comparison"]["baseline"]
-    assert all(p < b for p, b in zip(pid["iae"], lqr["iae"], strict=True))  # PAPER.md §7
+    assert all(p < b for p, b in zip(pid["iae"], lqr["iae"], strict=True))  # docs/paper.md §7
     assert doc["convergence"]["spectral_radius"] < 1
     assert doc["request"]["eta"] == 1.0 and doc["request"]["max_episodes"] == 52
     assert doc["mine"] is True

@@ -1,6 +1,6 @@
 """Build the real teaching-lab image with podman and run it as an instructor would.
 
-Follows shared/CONTAINERS.md: no registry is reachable, so the image is built on a
+No image registry is reachable from the test machines, so the image is built on a
 local Debian base (``debootstrap --variant=minbase`` + ``podman import``, cached
 between runs), with ``--runtime runc``, lowered ulimits, the machine's CA bundle as a
 build secret, and host networking on a free loopback port.
@@ -338,9 +338,10 @@ def session(first: Container, client: httpx.Client) -> dict:
 
 
 def _project_version() -> str:
-    text = (REPO / "pyproject.toml").read_text()
-    m = re.search(r'^version\s*=\s*"([^"]+)"', text, re.M)
-    assert m, "no version in pyproject.toml"
+    # the one version source (pyproject.toml reads it through hatch's dynamic version)
+    text = (REPO / "backend" / "pidlab" / "__init__.py").read_text()
+    m = re.search(r'^__version__\s*=\s*"([^"]+)"', text, re.M)
+    assert m, "no __version__ in backend/pidlab/__init__.py"
     return m.group(1)
 
 

@@ -1,6 +1,6 @@
 """Independent references: the paper's printed numbers and plain numpy/scipy re-derivations.
 
-Nothing here imports pidlab. The numbers are copied from /work/shared/PAPER.md (equation
+Nothing here imports pidlab. The numbers are copied from docs/paper.md (equation
 numbers are the paper's); the functions recompute from those equations what the core
 computes, by a different route (scipy's matrix exponential instead of python-control's
 ``sample_system``, the tank equations written out again, closed-loop matrices by hand).
@@ -11,7 +11,7 @@ from __future__ import annotations
 import numpy as np
 from scipy.linalg import expm
 
-# -- PAPER.md §6: the hydrofoil catamaran (column-order typo corrected) ----------------------
+# -- docs/paper.md §6: the hydrofoil catamaran (column-order typo corrected) ----------------------
 CAT_A = np.array(
     [
         [0.0, 1.0, 0.0, 0.0],
@@ -24,13 +24,13 @@ CAT_B = np.array([[0.0, 0.0], [1.68, 1.30], [0.0, 0.0], [-5.91, 7.61]])
 CAT_C = np.array([[1.0, 0.0, 0.0, 0.0], [0.0, 0.0, 1.0, 0.0]])
 CAT_DT = 0.01
 
-#: steady state for u = (10°, 10°), recomputed in PAPER.md §6 (4 decimals)
+#: steady state for u = (10°, 10°), recomputed in docs/paper.md §6 (4 decimals)
 STEADY_Y_10_10 = np.array([0.2674, 0.1055])
 #: eq. 35 and eq. 36
 Q_EQ35 = np.diag([500.0, 50.0, 100.0, 10.0])
 R_EQ35 = np.diag([1.0, 0.8])
 K_EQ36 = np.array([[3.06, 4.76, -3.16, -1.68], [4.39, 3.59, 3.66, 2.42]])
-#: poles of the eq. 36 LQR loop (PAPER.md §7)
+#: poles of the eq. 36 LQR loop (docs/paper.md §7)
 LQR_POLES = np.array([-30.1, -8.4 + 7.0j, -8.4 - 7.0j, -4.6])
 #: §5: the probe protocol and what the paper printed for it
 PAPER_PROBE = {"u0": [10.0, 10.0], "delta_u": [20.0, 30.0], "settle_time": 4.0, "spacing": 3.0}
@@ -53,7 +53,7 @@ PAPER_WAVE = {"type": "wave", "amplitude": [5.0, 5.0], "frequency": 0.8, "phase"
 
 
 def paper_session_body(**overrides: object) -> dict:
-    """PAPER.md §7's learning experiment as a session body (Ĵ = eq. 33, eq. 39 weights)."""
+    """docs/paper.md §7's learning experiment as a session body (Ĵ = eq. 33, eq. 39 weights)."""
     body = {
         "plant": "catamaran",
         "scenario": {"duration": 15.0, "control_start": 5.0, "disturbance": PAPER_WAVE},
@@ -95,7 +95,7 @@ def discrete_pd_matrix(phi, gamma, c, kp, kd, dt):
     return np.vstack([top, bottom])
 
 
-# -- PAPER.md §8: Johansson's quadruple tank ----------------------------------------------
+# -- docs/paper.md §8: Johansson's quadruple tank ----------------------------------------------
 TANK_AREA = np.array([28.0, 32.0, 28.0, 32.0])
 TANK_OUTLET = np.array([0.071, 0.057, 0.071, 0.057])
 GRAVITY = 981.0
@@ -108,7 +108,7 @@ TANK_POINTS = {
 
 
 def tank_rhs(h: np.ndarray, v: np.ndarray, k, gamma) -> np.ndarray:
-    """dh/dt from the four equations of PAPER.md §8 (levels inside the tanks, h ≥ 0)."""
+    """dh/dt from the four equations of docs/paper.md §8 (levels inside the tanks, h ≥ 0)."""
     a1, a2, a3, a4 = TANK_OUTLET
     A1, A2, A3, A4 = TANK_AREA
     r = np.sqrt(2 * GRAVITY * np.maximum(h, 0.0))

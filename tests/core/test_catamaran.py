@@ -1,4 +1,4 @@
-"""The catamaran plant against PAPER.md §5–7: model, steady state, discretisation, eq. 40 poles."""
+"""The catamaran plant against docs/paper.md §5–7: model, steady state, discretisation, eq. 40 poles."""
 
 from __future__ import annotations
 
@@ -51,7 +51,7 @@ def test_paper_constants_in_the_plant_module_match_the_paper():
 
 def test_steady_state_for_u_10_10_is_papers(plant):
     x = plant.steady_state(np.array([10.0, 10.0]))
-    # PAPER.md §6 prints 4 decimals: half a unit of the last digit.
+    # docs/paper.md §6 prints 4 decimals: half a unit of the last digit.
     assert_allclose(CAT_C @ x, STEADY_Y_10_10, atol=5e-5, rtol=0)
     # And it is an equilibrium of ẋ = Ax + Bu (a check that needs no printed number).
     assert_allclose(CAT_A @ x + CAT_B @ [10.0, 10.0], 0.0, atol=1e-12)
@@ -85,7 +85,7 @@ def test_input_reaches_output_only_after_one_sample():
 def test_eq40_gains_close_a_stable_continuous_loop():
     a_cl = continuous_pd_matrix(CAT_A, CAT_B, CAT_C, PAPER_KP, PAPER_KD)
     poles = np.sort_complex(np.linalg.eigvals(a_cl))
-    # PAPER.md §7 prints them to 3 significant figures.
+    # docs/paper.md §7 prints them to 3 significant figures.
     assert_allclose(poles, np.sort_complex(PD_POLES_EQ40), atol=0.5, rtol=0)
     assert np.all(poles.real < 0)
 

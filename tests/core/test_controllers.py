@@ -28,7 +28,7 @@ def _riccati_gain(a, b, q, r):
 
 def test_lqr_gain_from_eq35_is_eq36(plant):
     K = lqr_gain(plant, Q_EQ35, R_EQ35)
-    # PAPER.md §6: the corrected model gives eq. 36 to within 0.01 (printed to 2 decimals).
+    # docs/paper.md §6: the corrected model gives eq. 36 to within 0.01 (printed to 2 decimals).
     assert_allclose(K, K_EQ36, atol=0.02, rtol=0)
     assert_allclose(K, _riccati_gain(CAT_A, CAT_B, Q_EQ35, R_EQ35), rtol=1e-8, atol=1e-10)
 

@@ -78,7 +78,7 @@ def test_learning_with_integral_weight_equals_the_numpy_reference(bench):
     assert np.abs(ki).max() > 0.1  # the integral path was exercised
 
 
-# -- the paper's experiment (PAPER.md §7) ------------------------------------------------
+# -- the paper's experiment (docs/paper.md §7) ------------------------------------------------
 
 @pytest.fixture(scope="module")
 def paper_run():
@@ -102,7 +102,7 @@ def test_paper_experiment_pd_beats_the_eq36_lqr(paper_run):
     assert pid["stable"] and lqr["stable"]
     iae_pid, iae_lqr = np.array(pid["iae"]), np.array(lqr["iae"])
     assert np.all(iae_pid < iae_lqr)
-    # PAPER.md §7 says "about 0.25 vs 0.63 m·s heave, 0.10 vs 1.1 °·s pitch" (2 digits);
+    # docs/paper.md §7 says "about 0.25 vs 0.63 m·s heave, 0.10 vs 1.1 °·s pitch" (2 digits);
     # measured 0.258/0.110 and 0.632/1.109. 15 % covers two-digit rounding of "about".
     assert_allclose(iae_pid, IAE_PD, rtol=0.15)
     assert_allclose(iae_lqr, IAE_LQR, rtol=0.15)

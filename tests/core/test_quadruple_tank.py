@@ -1,4 +1,4 @@
-"""The quadruple tank against scipy's solve_ivp on PAPER.md §8's equations, its zeros and levels."""
+"""The quadruple tank against scipy's solve_ivp on docs/paper.md §8's equations, its zeros and levels."""
 
 from __future__ import annotations
 
@@ -43,7 +43,7 @@ def test_steady_state_is_where_the_equations_rest(op):
 
 @pytest.mark.parametrize("op", POINTS)
 def test_equations_settle_near_the_published_levels(op):
-    # Johansson's levels are measurements; PAPER.md §8 says the equations settle a few
+    # Johansson's levels are measurements; docs/paper.md §8 says the equations settle a few
     # percent away. The outputs h1, h2 are within 1.3 % (5 % asserted); the small upper
     # tanks are further off in relative terms (P−: h3 = 1.63 cm vs 1.8 cm published, 9 %).
     v, _, _, published = TANK_POINTS[op]

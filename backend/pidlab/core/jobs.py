@@ -1,7 +1,7 @@
 """The core's facade: probe, simulation, convergence and learning sessions from request bodies.
 
 The API and the CLI both call only these functions, so they share one set of defaults
-and one set of checks. Bodies are plain dicts (the JSON documents of API.md); every
+and one set of checks. Bodies are plain dicts (the JSON documents of docs/api.md); every
 error is a :class:`PidlabError` whose ``loc`` is the path of the field in the body.
 """
 

@@ -8,7 +8,7 @@ import numpy as np
 
 from pidlab.core.plants.base import KIND_LINEAR, KernelModel, LinearModel, Plant, Signal
 
-# PAPER.md §6: the model that reproduces the paper's own numbers.
+# docs/paper.md §6: the model that reproduces the paper's own numbers.
 A = np.array(
     [
         [0.0, 1.0, 0.0, 0.0],
