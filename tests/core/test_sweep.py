@@ -37,7 +37,7 @@ def test_points_equal_individual_sessions_bit_for_bit() -> None:
                                    {"path": "weights.W_P.1", "values": [1000.0, 20000.0]}]}
     doc = sweep.run_sweep(spec)
     assert doc["n_points"] == doc["done"] == 4
-    defaults = {"W_P": [100.0, 5000.0], "W_I": [0.0, 0.0], "W_D": [100.0, 1.0]}  # PAPER.md eq. 39
+    defaults = {"W_P": [100.0, 5000.0], "W_I": [0.0, 0.0], "W_D": [100.0, 1.0]}  # docs/paper.md eq. 39
     for row in doc["rows"]:
         eta, wp1 = row["coords"]
         assert row["index"] == [0.5, 4.0].index(eta) * 2 + [1000.0, 20000.0].index(wp1)
