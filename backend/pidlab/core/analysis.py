@@ -26,6 +26,7 @@ from pidlab.core.loop import (
     LinearLaw,
     SampledPlant,
     close_loop,
+    engine_law,
     input_loop,
     output_loop,
     pid_law,
@@ -113,26 +114,6 @@ def law_for(plant: Plant, sp: SampledPlant, spec: dict[str, Any] | None,
     if notes:
         law = _with(law, notes=law.notes + tuple(notes))
     return law
-
-
-def engine_law(sp: SampledPlant, ctrl: Any) -> LinearLaw:
-    """The :class:`LinearLaw` of a controller in the engine's form (``core.controllers``).
-
-    The engine runs u = u_base + K_P e + K_I e_I + K_D e_d − K_x (x − x_target) with, for
-    type ``lqr``, (x_target, u_base) the steady state holding r; so this is the PID law plus
-    state feedback with the reference feedforward (an lqr, or an lqi mapped onto the engine).
-    """
-    g = ctrl.gains
-    law = pid_law(sp, g.Kp, g.Ki, g.Kd)
-    design = {"Kp": _mat(g.Kp), "Ki": _mat(g.Ki), "Kd": _mat(g.Kd)}
-    if ctrl.type == "lqr":
-        fb = state_feedback_law(sp, ctrl.K)
-        kind = "lqr" if not (np.any(g.Kp) or np.any(g.Ki) or np.any(g.Kd)) else "lqr+pid"
-        return _with(law, K_x=np.asarray(ctrl.K, dtype=float), D_r=law.D_r + fb.D_r, kind=kind,
-                     design={"K": _mat(ctrl.K), **(design if kind != "lqr" else {})})
-    if ctrl.type == "none":
-        return zero_law(sp)
-    return _with(law, design=design)
 
 
 def stability_summary(plant: Plant, u0: np.ndarray, ctrl: Any) -> dict[str, Any]:

@@ -14,7 +14,7 @@ closed loop has the state ξ = (x, c).
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from typing import Any
 
 import numpy as np
@@ -58,7 +58,10 @@ class SampledPlant:
 
 def sampled_plant(plant: Plant, u0: np.ndarray | None = None) -> SampledPlant:
     """The discrete model the engine steps (the linearisation at ``u0`` for nonlinear plants)."""
-    u = np.zeros(plant.n_inputs) if u0 is None else np.asarray(u0, dtype=float)
+    if u0 is None:  # the plant's default operating point
+        u = np.asarray(plant.defaults()["scenario"]["u0"], dtype=float)
+    else:
+        u = np.asarray(u0, dtype=float)
     at = None if plant.linear else u
     phi, gamma = plant.discrete_model(at)
     lin = plant.linearization(at)
@@ -166,6 +169,27 @@ def state_feedback_law(sp: SampledPlant, K: np.ndarray, kind: str = "lqr",
     return LinearLaw(np.zeros((0, 0)), np.zeros((0, q)), np.zeros((0, q)), np.zeros((p, 0)),
                      np.zeros((p, q)), nu + K @ nx, np.asarray(K, dtype=float), kind, (), notes,
                      design or {})
+
+
+def engine_law(sp: SampledPlant, ctrl: Any) -> LinearLaw:
+    """The :class:`LinearLaw` of a controller in the engine's form (``core.controllers``).
+
+    The engine runs u = u_base + K_P e + K_I e_I + K_D e_d − K_x (x − x_target) with, for
+    type ``lqr``, (x_target, u_base) the steady state holding r; so this is the PID law plus
+    state feedback with the reference feedforward (an lqr, or an lqi mapped onto the engine).
+    """
+    g = ctrl.gains
+    law = pid_law(sp, g.Kp, g.Ki, g.Kd)
+    design = {"Kp": g.Kp.tolist(), "Ki": g.Ki.tolist(), "Kd": g.Kd.tolist()}
+    if ctrl.type == "lqr":
+        K = np.asarray(ctrl.K, dtype=float)
+        fb = state_feedback_law(sp, K)
+        kind = "lqr" if not (np.any(g.Kp) or np.any(g.Ki) or np.any(g.Kd)) else "lqr+pid"
+        return replace(law, K_x=K, D_r=law.D_r + fb.D_r, kind=kind,
+                       design={"K": K.tolist(), **(design if kind != "lqr" else {})})
+    if ctrl.type == "none":
+        return zero_law(sp)
+    return replace(law, design=design)
 
 
 @dataclass(frozen=True)

@@ -23,6 +23,7 @@ import numpy as np
 
 from pidlab.core.controllers import Controller, make_controller
 from pidlab.core.errors import ParameterError, PidlabError
+from pidlab.core.loop import close_loop, engine_law, sampled_plant
 from pidlab.core.metrics import metrics
 from pidlab.core.plants import catalog as plants
 from pidlab.core.plants.base import Plant
@@ -182,41 +183,13 @@ def _finite(values: Sequence[Any]) -> list[float | None]:
 def closed_loop_matrix(plant: Plant, ctrl: Controller) -> np.ndarray:
     """The discrete closed-loop matrix of the engine's control law, no saturation, no noise.
 
-    State ``[x, e_I, e_prev]`` (the integral block only when K_I ≠ 0, the previous-error
-    block only when K_D ≠ 0, since an unused integrator or delay would add an eigenvalue
-    of 1 or 0 that is not part of the loop). With e = −Hx (reference and disturbance do
-    not change stability), as in the kernel: e_I⁺ = e_I + e·dt, e_d = (e − e_prev)/dt,
-    u = K_P e + K_I (e_I + e·dt) + K_D e_d − K_x x, x⁺ = Φx + Γu.
+    The one construction of :mod:`pidlab.core.loop` (also behind ``POST /api/analysis``):
+    state ``[x, e_I(t−1), e(t−1)]``, with the integral (previous-error) state of an output
+    only when its K_I (K_D) column is not zero, since an unused integrator or delay would
+    add an eigenvalue of 1 or 0 that is not part of the loop.
     """
-    phi, gamma = plant.discrete_model()
-    h = plant.kernel_model().H
-    dt = plant.dt
-    n, q = phi.shape[0], h.shape[0]
-    kp, ki, kd, kx = ctrl.gains.Kp, ctrl.gains.Ki, ctrl.gains.Kd, ctrl.K
-    use_i, use_d = bool(np.any(ki)), bool(np.any(kd))
-    # u = Ux x + Ui e_I + Ue e_prev
-    ux = -kp @ h - dt * ki @ h - kd @ h / dt - kx
-    blocks_x = [phi + gamma @ ux]
-    rows: list[list[np.ndarray]] = []
-    if use_i:
-        blocks_x.append(gamma @ ki)
-    if use_d:
-        blocks_x.append(-gamma @ kd / dt)
-    rows.append(blocks_x)
-    if use_i:
-        r = [-dt * h, np.eye(q)]
-        if use_d:
-            r.append(np.zeros((q, q)))
-        rows.append(r)
-    if use_d:
-        r = [-h]
-        if use_i:
-            r.append(np.zeros((q, q)))
-        r.append(np.zeros((q, q)))
-        rows.append(r)
-    m = np.block(rows)
-    assert m.shape[0] == n + q * (use_i + use_d)
-    return m
+    sp = sampled_plant(plant)
+    return close_loop(sp, engine_law(sp, ctrl)).A
 
 
 def closed_loop_radius(plant: Plant, ctrl: Controller) -> float | None:
