@@ -260,3 +260,27 @@ def test_engine_controllers_are_read_as_the_engine_runs_them():
     z_law = np.linalg.eigvals(analysis.close_loop(sp, law).A)
     z_mapped = np.array([complex(*row["z"]) for row in mapped["eigenvalues"]])
     assert_allclose(sorted_eig(z_mapped), sorted_eig(z_law), atol=1e-9)
+
+
+def test_derivative_on_the_measurement_keeps_the_loop_and_removes_the_kick():
+    """Same eigenvalues (r is constant), but a reference step no longer kicks u by K_D/Δt."""
+    from pidlab.core.loop import close_loop, pid_law, sampled_plant
+
+    sp = sampled_plant(get_plant("catamaran"))
+    on_error = pid_law(sp, KP_EQ40, np.zeros((2, 2)), KD_EQ40)
+    on_y = pid_law(sp, KP_EQ40, np.zeros((2, 2)), KD_EQ40, derivative_on_measurement=True)
+    a, b = close_loop(sp, on_error), close_loop(sp, on_y)
+    assert_allclose(sorted_eig(np.linalg.eigvals(a.A)), sorted_eig(np.linalg.eigvals(b.A)), atol=1e-9)
+    # the first input sample after a unit reference step on heave: K_P + K_D/Δt vs K_P only
+    assert_allclose(a.D_ur[:, 0], KP_EQ40[:, 0] + KD_EQ40[:, 0] / CAT_DT)
+    assert_allclose(b.D_ur[:, 0], KP_EQ40[:, 0])
+    # and an independent recursion of e_d = −(y − y_prev)/Δt gives the same step response
+    x, y_prev = np.zeros(4), np.zeros(2)
+    r = np.array([1.0, 0.0])
+    xi = np.zeros(b.A.shape[0])
+    for _ in range(50):
+        y = CAT_C @ x
+        u = KP_EQ40 @ (r - y) - KD_EQ40 @ (y - y_prev) / CAT_DT
+        x, y_prev = PHI @ x + GAMMA @ u, y
+        xi = b.A @ xi + b.B_r @ r
+    assert_allclose(b.C_y @ xi, CAT_C @ x, atol=1e-12)

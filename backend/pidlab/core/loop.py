@@ -127,13 +127,16 @@ def zero_law(sp: SampledPlant) -> LinearLaw:
                      np.zeros((p, q)), np.zeros((p, q)), np.zeros((p, n)), "none")
 
 
-def pid_law(sp: SampledPlant, Kp: np.ndarray, Ki: np.ndarray, Kd: np.ndarray) -> LinearLaw:
+def pid_law(sp: SampledPlant, Kp: np.ndarray, Ki: np.ndarray, Kd: np.ndarray,
+            derivative_on_measurement: bool = False) -> LinearLaw:
     """The matrix PID of eq. 22 exactly as the engine runs it once control is on.
 
-    e = r − y, e_I(t_n) = e_I(t_{n−1}) + e(t_n) Δt, e_d = (e(t_n) − e(t_{n−1})) / Δt,
+    e = r − y, e_I(t_n) = e_I(t_{n−1}) + e(t_n) Δt, e_d = (e(t_n) − e(t_{n−1})) / Δt (or,
+    with ``derivative_on_measurement``, e_d = −(y(t_n) − y(t_{n−1})) / Δt), and
     u = K_P e + K_I e_I + K_D e_d. The controller states are e_I(t_{n−1}) and e(t_{n−1})
-    of the outputs whose K_I (resp. K_D) column is not zero: the others are computed by
-    the engine but feed nothing back, so they are not part of the loop.
+    (y(t_{n−1})) of the outputs whose K_I (resp. K_D) column is not zero: the others are
+    computed by the engine but feed nothing back, so they are not part of the loop. Where
+    the integral starts (control start or t₀) does not change the loop.
 
     Parameters
     ----------
@@ -146,17 +149,26 @@ def pid_law(sp: SampledPlant, Kp: np.ndarray, Ki: np.ndarray, Kd: np.ndarray) ->
     s_i, s_d = eye[keep_i], eye[keep_d]  # selectors (m_i, q), (m_d, q)
     mi, md = len(keep_i), len(keep_d)
     m = mi + md
-    k_e = Kp + dt * Ki + Kd / dt  # the gain on the current error
     a_c = np.zeros((m, m))
-    a_c[:mi, :mi] = np.eye(mi)  # e_I(t_n) = e_I(t_{n-1}) + Δt e(t_n); e(t_{n-1}) is replaced
-    b_e = np.vstack([dt * s_i, s_d])  # how e(t_n) enters the next controller state
+    a_c[:mi, :mi] = np.eye(mi)  # e_I(t_n) = e_I(t_{n-1}) + Δt e(t_n); the last sample is replaced
     c_c = np.hstack([Ki @ s_i.T, -(Kd @ s_d.T) / dt])
-    names = tuple([f"e_I[{i}](t-1)" for i in keep_i] + [f"e[{i}](t-1)" for i in keep_d])
+    k_e = Kp + dt * Ki + Kd / dt  # the gain on the current error
+    b_e = np.vstack([dt * s_i, s_d])  # how e(t_n) enters the next controller state
+    b_y, b_r, d_y, d_r = -b_e, b_e, -k_e, k_e
+    names = [f"e_I[{i}](t-1)" for i in keep_i] + [f"e[{i}](t-1)" for i in keep_d]
+    if derivative_on_measurement:
+        # the stored sample is y(t_{n−1}) and K_D acts on −Δy/Δt: r enters only through K_P, K_I
+        k_r = Kp + dt * Ki
+        b_y = np.vstack([-dt * s_i, s_d])
+        b_r = np.vstack([dt * s_i, np.zeros((md, q))])
+        c_c = np.hstack([Ki @ s_i.T, (Kd @ s_d.T) / dt])
+        d_y, d_r = -(k_r + Kd / dt), k_r
+        names = names[:mi] + [f"y[{i}](t-1)" for i in keep_d]
     notes = []
     if mi < q:
         notes.append("integral states of outputs with a zero K_I column are left out: "
                      "they feed nothing back")
-    return LinearLaw(a_c, -b_e, b_e, c_c, -k_e, k_e, np.zeros((sp.p, sp.n)), "pid", names,
+    return LinearLaw(a_c, b_y, b_r, c_c, d_y, d_r, np.zeros((sp.p, sp.n)), "pid", tuple(names),
                      tuple(notes))
 
 
