@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import os
+import re
 import subprocess
 import sys
 from pathlib import Path
@@ -119,3 +120,25 @@ def test_one_version_source() -> None:
     assert 'dynamic = ["version"]' in text and 'path = "backend/pidlab/__init__.py"' in text
     assert "\nversion =" not in text.split("[project]", 1)[1].split("\n[", 1)[0]
     assert pidlab.__version__.count(".") >= 2
+
+
+
+def _names(requirements: list[str]) -> set[str]:
+    return {re.split(r"[\s\[<>=!~;]", r.strip(), maxsplit=1)[0].lower().replace("_", "-")
+            for r in requirements if r.strip()}
+
+
+def _locked(path: Path) -> set[str]:
+    return _names([line for line in path.read_text().splitlines()
+                   if line and not line.startswith((" ", "#", "-"))])
+
+
+def test_locks_cover_pyproject() -> None:
+    # scripts/_setup.sh and the image install a lock, then pidlab with --no-deps: a
+    # dependency missing from the lock would be missing from CI and from the image.
+    tomllib = pytest.importorskip("tomllib")
+    project = tomllib.loads((REPO / "pyproject.toml").read_text())["project"]
+    runtime, test = _names(project["dependencies"]), _names(project["optional-dependencies"]["test"])
+    regenerate = "stale lock: run `bash scripts/lock.sh` and commit requirements*.lock"
+    assert runtime <= _locked(REPO / "requirements.lock"), regenerate
+    assert runtime | test <= _locked(REPO / "requirements-test.lock"), regenerate
