@@ -10,11 +10,13 @@ from pathlib import Path
 from typing import Any
 
 from pidlab import __version__
+from pidlab.contract.messages import errors_of, validate
+from pidlab.contract.requests import RUN_KINDS, ProbeRequest, SessionRequest, SimulationRequest
 from pidlab.core import jobs
 from pidlab.core.errors import PidlabError
 from pidlab.encoding import dumps, loads
 
-KINDS = ("probe", "simulation", "session")
+KINDS = tuple(RUN_KINDS)
 
 
 def _serve(args: argparse.Namespace) -> int:
@@ -50,12 +52,15 @@ def run_spec(spec: dict[str, Any], progress: Any = None) -> dict[str, Any]:
         raise PidlabError("the spec must be a JSON object with a 'kind'", ())
     kind = spec.get("kind")
     if kind not in KINDS:
-        raise PidlabError(f"kind must be one of {', '.join(KINDS)}", ("kind",))
-    body = {k: v for k, v in spec.items() if k != "kind"}
-    if kind == "probe":
+        raise PidlabError(f"must be one of {', '.join(KINDS)}", ("kind",))
+    # The same models as the API's, so a mistake gets the same located message.
+    body = validate(RUN_KINDS[kind], {k: v for k, v in spec.items() if k != "kind"})
+    if isinstance(body, ProbeRequest):
         return jobs.run_probe(body)
-    if kind == "simulation":
+    if isinstance(body, SimulationRequest):
         return jobs.run_simulation(body)
+    if not isinstance(body, SessionRequest):
+        raise PidlabError(f"{kind!r} has no runner", ("kind",))
     run = jobs.prepare_session(body)
     created = datetime.now(timezone.utc).isoformat()
     episodes = []
@@ -85,8 +90,8 @@ def _run(args: argparse.Namespace) -> int:
     try:
         result = run_spec(spec, progress=lambda line: print(line, file=sys.stderr, flush=True))
     except PidlabError as err:
-        where = ".".join(str(part) for part in err.loc)
-        print(f"pidlab run: {where + ': ' if where else ''}{err.msg}", file=sys.stderr)
+        for error in errors_of(err):  # the API's 422 messages, one line each
+            print(f"pidlab run: {error['msg']}", file=sys.stderr)
         return 2
     data = dumps(result, indent=True) + b"\n"
     if args.out:

@@ -60,3 +60,21 @@ def test_describe_state_space():
                     "domain": "discrete"})
     assert_allclose(doc["jacobian"], [[2.0]], rtol=0, atol=0)
     assert doc["linear"] is True
+
+
+def test_resolve():
+    from pidlab.core.errors import PidlabError, UnknownPlantError
+    from pidlab.core.plants.catalog import plant_ids, resolve
+
+    assert plant_ids() == ["catamaran", "quadruple-tank"]
+    assert resolve("catamaran").id == "catamaran"
+    assert resolve({"id": "quadruple-tank"}).params == {"operating_point": "P-"}
+    assert resolve({"id": "quadruple-tank", "params": {"operating_point": "P+"}}).params == \
+        {"operating_point": "P+"}
+    with pytest.raises(UnknownPlantError):
+        resolve("submarine")
+    with pytest.raises(PidlabError):
+        resolve({"name": "catamaran"})
+    with pytest.raises(PidlabError) as info:
+        resolve({"id": 3})
+    assert info.value.loc == ("id",)

@@ -89,9 +89,9 @@ def test_bad_json_exits_2(tmp_path, capsys):
     [
         ({"kind": "simulation", "plant": "catamaran", "scenario": {"x0": [1, 2]}}, "scenario.x0"),
         ({"kind": "session", "plant": "catamaran", "eta": -1}, "eta"),
-        ({"kind": "probe", "plant": "catamaran", "delta_u": [20, 0]}, "delta_u.1"),
+        ({"kind": "probe", "plant": "catamaran", "delta_u": [20, 0]}, "delta_u[1]"),
         ({"kind": "session", "plant": "catamaran", "jacobian": J_EQ33.tolist(),
-          "weights": {"W_P": [-1, 1]}}, "weights.W_P"),
+          "weights": {"W_P": [-1, 1]}}, "weights.W_P[0]"),
         ({"kind": "experiment", "plant": "catamaran"}, "kind"),
         ({"kind": "simulation", "plant": "submarine"}, "plant"),
         ({"kind": "probe", "plant": "catamaran", "settle_time": "soon"}, "settle_time"),
@@ -103,7 +103,7 @@ def test_bad_field_exits_2_naming_it(tmp_path, capsys, spec, field):
     assert cli.main(["run", str(path)]) == 2
     captured = capsys.readouterr()
     assert captured.out == ""
-    assert captured.err.startswith(f"pidlab run: {field}: ")
+    assert captured.err.startswith(f"pidlab run: {field}")
 
 
 def test_missing_file_exits_2(tmp_path, capsys):

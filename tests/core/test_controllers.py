@@ -95,16 +95,16 @@ def test_saturation_clips_the_command_not_the_disturbance():
 @pytest.mark.parametrize(
     ("controller", "loc"),
     [
-        ({"type": "mpc"}, ("controller", "type")),
-        ({"type": "pid", "Kp": [[float("nan"), 0.0], [0.0, 0.0]]}, ("controller", "Kp")),
-        ({"type": "pid", "Kd": [[1.0, 0.0, 0.0], [0.0, 0.0, 0.0]]}, ("controller", "Kd")),
-        ({"type": "pid", "Ki": [[float("inf"), 0.0], [0.0, 0.0]]}, ("controller", "Ki")),
-        ({"type": "lqr", "K": [[1.0, 2.0], [3.0, 4.0]]}, ("controller", "K")),
+        ({"type": "mpc"}, ("controller",)),
+        ({"type": "pid", "Kp": [[float("nan"), 0.0], [0.0, 0.0]]}, ("controller", "Kp", 0, 0)),
+        ({"type": "pid", "Kd": [[1.0, 0.0, 0.0], [0.0, 0.0, 0.0]]}, ("controller", "Kd", 0)),
+        ({"type": "pid", "Ki": [[float("inf"), 0.0], [0.0, 0.0]]}, ("controller", "Ki", 0, 0)),
+        ({"type": "lqr", "K": [[1.0, 2.0], [3.0, 4.0]]}, ("controller", "K", 0)),
         ({"type": "lqr", "Q": Q_EQ35.tolist(), "R": [[1.0, 0.0], [0.0, -1.0]]}, ("controller", "R")),
         ({"type": "lqr", "Q": Q_EQ35.tolist(), "R": [[0.0, 0.0], [0.0, 0.0]]}, ("controller", "R")),
         ({"type": "lqr", "Q": (-np.eye(4)).tolist(), "R": R_EQ35.tolist()}, ("controller", "Q")),
         ({"type": "lqr", "Q": np.eye(3).tolist(), "R": R_EQ35.tolist()}, ("controller", "Q")),
-        ({"type": "pid", "u_min": [1.0, 1.0], "u_max": [0.0, 2.0]}, ("controller", "u_min")),
+        ({"type": "pid", "u_min": [1.0, 1.0], "u_max": [0.0, 2.0]}, ("controller", "u_min", 0)),
         ({"type": "pid", "u_max": [1.0]}, ("controller", "u_max")),
     ],
 )

@@ -162,7 +162,7 @@ def test_noise_error_scales_as_theory_says():
         ({"delta_u": [0.0, 0.0]}, ("delta_u", 0)),
         ({"delta_u": [1.0, 2.0, 3.0]}, ("delta_u",)),
         ({"u0": [10.0]}, ("u0",)),
-        ({"u0": [float("nan"), 1.0]}, ("u0",)),
+        ({"u0": [float("nan"), 1.0]}, ("u0", 0)),
         ({"settle_time": -1.0}, ("settle_time",)),
         ({"spacing": 0.01}, ("spacing",)),  # needs at least two samples
         ({"spacing": float("inf")}, ("spacing",)),
@@ -171,7 +171,7 @@ def test_noise_error_scales_as_theory_says():
         ({"repeats": 51}, ("repeats",)),
         ({"repeats": True}, ("repeats",)),
         ({"repeats": 2.0}, ("repeats",)),
-        ({"noise_std": [-1e-3, 0.0]}, ("noise_std",)),
+        ({"noise_std": [-1e-3, 0.0]}, ("noise_std", 0)),
         ({"noise_std": [1e-3]}, ("noise_std",)),
         ({"seed": -1}, ("seed",)),
         ({"spacing": 400.0, "repeats": 10}, ("spacing",)),  # 800 000 samples

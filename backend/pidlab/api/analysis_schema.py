@@ -1,74 +1,74 @@
 """Request and response models of ``POST /api/analysis``.
 
-Its controller union adds ``lqi`` and ``lqg`` (tags listed in ``api.schemas.UNION_TAGS``,
-so the 422 handler leaves them out of error locations) and ``design`` to ``lqr``.
+Its controller union adds ``lqi`` and ``lqg`` and ``design`` to ``lqr`` (the contract's
+tagged unions register their tags, so the 422 renderer leaves them out of locations).
 """
 
 from __future__ import annotations
 
-from typing import Annotated, Any, Literal
+from typing import TYPE_CHECKING, Any, Literal
 
-from pydantic import ConfigDict, Discriminator, Field, Tag
+from pydantic import ConfigDict, Field
 
-from pidlab.api.schemas import (
-    FeedbackMatrix,
-    NoController,
-    PidController,
-    PlantSpec,
-    Scenario,
-    SquareSignals,
+from pidlab.contract.plants import PlantSpec
+from pidlab.contract.requests import ScenarioSpec
+from pidlab.contract.responses import ResponseModel
+from pidlab.contract.types import (
+    ContractModel,
+    OutputMatrix,
+    SignalMatrix,
     StateMatrix,
-    _Request,
-    _Response,
-    _Saturation,
-    _type_tag,
+    tagged_union,
 )
+from pidlab.core.controllers import TYPES, ControllerSpec
 
 
-class LqrDesign(_Saturation):
+class LqrDesign(ControllerSpec):
     """LQR: a given K, or K designed from Q and R (``design``: continuous or discrete)."""
 
     type: Literal["lqr"]
-    K: FeedbackMatrix | None = None
+    K: OutputMatrix | None = None
     Q: StateMatrix | None = None
-    R: SquareSignals | None = None
+    R: SignalMatrix | None = None
     design: Literal["continuous", "discrete"] | None = None
 
 
-class LqiController(_Saturation):
+class LqiController(ControllerSpec):
     """LQR with integral action: dlqr of the model augmented with the output-error integrals."""
 
     type: Literal["lqi"]
     Q: StateMatrix | None = None
-    Q_I: SquareSignals | None = Field(default=None, description="outputs × outputs")
-    R: SquareSignals | None = None
+    Q_I: SignalMatrix | None = Field(default=None, description="outputs × outputs")
+    R: SignalMatrix | None = None
 
 
-class LqgController(_Saturation):
+class LqgController(ControllerSpec):
     """dlqr state feedback on a Kalman estimate (dlqe) from the measured outputs."""
 
     type: Literal["lqg"]
     Q: StateMatrix | None = None
-    R: SquareSignals | None = None
-    Qn: SquareSignals | None = Field(default=None, description="input disturbance covariance, "
-                                     "inputs × inputs")
-    Rn: SquareSignals | None = Field(default=None, description="measurement noise covariance, "
-                                     "outputs × outputs")
+    R: SignalMatrix | None = None
+    Qn: SignalMatrix | None = Field(default=None, description="input disturbance covariance, "
+                                    "inputs × inputs")
+    Rn: SignalMatrix | None = Field(default=None, description="measurement noise covariance, "
+                                    "outputs × outputs")
 
 
-AnalysedController = Annotated[
-    Annotated[NoController, Tag("no-controller")]
-    | Annotated[PidController, Tag("pid-controller")]
-    | Annotated[LqrDesign, Tag("lqr-controller")]
-    | Annotated[LqiController, Tag("lqi-controller")]
-    | Annotated[LqgController, Tag("lqg-controller")],
-    Discriminator(
-        _type_tag({"none": "no-controller", "pid": "pid-controller", "lqr": "lqr-controller",
-                   "lqi": "lqi-controller", "lqg": "lqg-controller"}),
-        custom_error_type="controller",
-        custom_error_message="type must be 'none', 'pid', 'lqr', 'lqi' or 'lqg'",
-    ),
-]
+_ANALYSED: dict[str, Any] = {"none": TYPES["none"].Spec, "pid": TYPES["pid"].Spec,
+                             "lqr": LqrDesign, "lqi": LqiController, "lqg": LqgController}
+
+
+def _kind(value: Any) -> str | None:
+    raw = value.get("type") if isinstance(value, dict) else getattr(value, "type", None)
+    return f"{raw}-analysed" if isinstance(raw, str) and raw in _ANALYSED else None
+
+
+if TYPE_CHECKING:
+    AnalysedController = ControllerSpec
+else:
+    AnalysedController = tagged_union(
+        {f"{k}-analysed": spec for k, spec in _ANALYSED.items()}, _kind,
+        error_type="controller", message="type must be 'none', 'pid', 'lqr', 'lqi' or 'lqg'")
 
 ANALYSIS_EXAMPLES: Any = [
     {"plant": "catamaran"},
@@ -79,7 +79,7 @@ ANALYSIS_EXAMPLES: Any = [
 ]
 
 
-class AnalysisRequest(_Request):
+class AnalysisRequest(ContractModel):
     """``POST /api/analysis``: the closed loop of a plant and a controller."""
 
     model_config = ConfigDict(extra="forbid", allow_inf_nan=False,
@@ -87,12 +87,12 @@ class AnalysisRequest(_Request):
 
     plant: PlantSpec
     controller: AnalysedController | None = None
-    scenario: Scenario | None = Field(
+    scenario: ScenarioSpec | None = Field(
         default=None, description="operating point u0 (a nonlinear plant's linearisation) and "
         "noise_std (the LQG's default measurement covariance)")
 
 
-class Analysis(_Response):
+class Analysis(ResponseModel):
     plant: dict[str, Any]
     controller: dict[str, Any]
     eigenvalues: list[dict[str, Any]]

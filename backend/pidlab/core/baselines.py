@@ -27,6 +27,7 @@ import control
 import numpy as np
 
 from pidlab.core.controllers import Controller, Gains
+from pidlab.core.controllers.lqr import NO_SOLUTION, Lqr
 from pidlab.core.errors import ParameterError
 from pidlab.core.loop import (
     LinearLaw,
@@ -35,7 +36,8 @@ from pidlab.core.loop import (
     reference_feedforward,
     state_feedback_law,
 )
-from pidlab.core.plants.base import Plant, as_matrix
+from pidlab.core.plants.base import Plant
+from pidlab.core.shapes import matrix
 
 DESIGNS = ("continuous", "discrete")
 #: |z| must stay below 1 − STABILITY_TOL for a loop to count as stable.
@@ -65,7 +67,7 @@ def default_weights(plant: Plant) -> tuple[np.ndarray, np.ndarray]:
 
 
 def _psd(raw: Any, name: str, size: int, definite: bool) -> np.ndarray:
-    mat = as_matrix(raw, name, (size, size))
+    mat = matrix(raw, name, (size, size))
     if np.max(np.abs(mat - mat.T), initial=0.0) > 1e-9 * max(1.0, np.max(np.abs(mat), initial=0.0)):
         raise ParameterError(f"{name} must be symmetric", (name,))
     low = float(np.min(np.linalg.eigvalsh(mat))) if size else 0.0
@@ -79,7 +81,7 @@ def _psd(raw: Any, name: str, size: int, definite: bool) -> np.ndarray:
 def _solve(what: str, fn: Any, *args: Any, field: str = "Q") -> np.ndarray:
     try:
         gain = np.asarray(fn(*args)[0], dtype=float)
-    except Exception as exc:  # python-control raises several types (ControlArgument, LinAlgError...)
+    except NO_SOLUTION as exc:
         raise ParameterError(f"{what} has no solution for these weights: {exc}", (field,)) from None
     if not np.isfinite(gain).all():
         raise ParameterError(f"{what} gave a non-finite gain for these weights", (field,))
@@ -205,9 +207,9 @@ def engine_controller(sp: SampledPlant, law: LinearLaw) -> Controller:
     K_I = −K_z. An lqg needs an observer inside the loop, which the engine does not run.
     """
     if law.kind == "lqr":
-        return Controller("lqr", Gains.zeros(sp.p, sp.q), law.K_x, None, dict(law.design))
+        return Lqr("lqr", Gains.zeros(sp.p, sp.q), law.K_x, None, extra=dict(law.design))
     if law.kind == "lqi":
         kz = -law.C_c
-        return Controller("lqr", Gains(sp.dt * kz, -kz, np.zeros((sp.p, sp.q))), law.K_x, None,
-                          dict(law.design))
+        return Lqr("lqr", Gains(sp.dt * kz, -kz, np.zeros((sp.p, sp.q))), law.K_x, None,
+                   extra=dict(law.design))
     raise ParameterError(f"the engine cannot run a {law.kind} controller yet", ("type",))

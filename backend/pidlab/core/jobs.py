@@ -1,8 +1,9 @@
 """The core's facade: probe, simulation, convergence and learning sessions from request bodies.
 
 The API and the CLI both call only these functions, so they share one set of defaults
-and one set of checks. Bodies are plain dicts (the JSON documents of docs/api.md); every
-error is a :class:`PidlabError` whose ``loc`` is the path of the field in the body.
+and one set of checks. A body is its contract model (:mod:`pidlab.contract.requests`),
+or the plain dict of docs/api.md, validated here with the same model; every error is a
+:class:`PidlabError` whose ``loc`` is the path of the field in the body.
 """
 
 from __future__ import annotations
@@ -13,38 +14,44 @@ from typing import Any
 
 import numpy as np
 
+from pidlab.contract.limits import MAX_SESSION_SAMPLES
+from pidlab.contract.messages import validate
+from pidlab.contract.plants import PlantSpec
+from pidlab.contract.requests import (
+    ConvergenceRequest,
+    ProbeRequest,
+    SessionRequest,
+    SimulationRequest,
+    Weights,
+)
 from pidlab.core import learning
 from pidlab.core.controllers import Controller, checked_controller
+from pidlab.core.controllers.pid import Pid
 from pidlab.core.errors import ParameterError, PidlabError
 from pidlab.core.metrics import metrics
 from pidlab.core.plants import catalog as plants
-from pidlab.core.plants.base import Plant, as_matrix, as_vector
+from pidlab.core.plants.base import Plant
 from pidlab.core.probe import make_plan
 from pidlab.core.probe import run_probe as _run_probe
 from pidlab.core.scenario import Scenario, make_scenario
+from pidlab.core.shapes import matrix, vector
 from pidlab.core.simulate import LearningLaw, Trajectory, simulate
+from pidlab.core.status import SessionStatus
 
-MAX_EPISODES = 1000
-MAX_SESSION_SAMPLES = 20_000_000  # episodes × samples per episode
+Body = dict[str, Any]
 
 
-def _plant(body: dict[str, Any]) -> Plant:
-    if not isinstance(body, dict):
-        raise ParameterError("the body must be a JSON object", ())
-    if body.get("plant") is None:
-        raise ParameterError("plant is required: a catalog id such as 'catamaran'", ("plant",))
+def _plant(spec: PlantSpec) -> Plant:
     try:
-        return plants.resolve(body["plant"])
+        return plants.resolve(spec)
     except PidlabError as err:
         raise err.at("plant") from None
 
 
-def _scenario(plant: Plant, body: dict[str, Any]) -> Scenario:
-    spec = body.get("scenario")
-    if spec is not None and not isinstance(spec, dict):
-        raise ParameterError("scenario must be an object", ("scenario",))
+def _scenario(plant: Plant, req: SimulationRequest | SessionRequest | ConvergenceRequest
+              ) -> Scenario:
     try:
-        return make_scenario(plant, spec)
+        return make_scenario(plant, req.scenario)
     except PidlabError as err:
         raise err.at("scenario") from None
 
@@ -53,21 +60,23 @@ def _trajectory_metrics(plant: Plant, traj: Trajectory) -> dict[str, Any]:
     return metrics(traj.t, traj.y, traj.u, traj.ref, traj.w, traj.u0, traj.k_on, plant.dt)
 
 
-def run_probe(body: dict[str, Any]) -> dict[str, Any]:
+def run_probe(body: ProbeRequest | Body) -> dict[str, Any]:
     """``POST /api/probes``: the Jacobian experiment of eq. 32 (or least squares)."""
-    plant = _plant(body)
-    return _run_probe(plant, make_plan(plant, body)).to_dict()
+    req = validate(ProbeRequest, body)
+    plant = _plant(req.plant)
+    return _run_probe(plant, make_plan(plant, req)).to_dict()
 
 
-def run_simulation(body: dict[str, Any]) -> dict[str, Any]:
+def run_simulation(body: SimulationRequest | Body) -> dict[str, Any]:
     """``POST /api/simulations``: one closed-loop run with metrics.
 
     An unstable loop is cut where it blew up: ``status`` is then ``"diverged"`` and
     ``reason`` says what exceeded which limit when; metrics cover what ran.
     """
-    plant = _plant(body)
-    scenario = _scenario(plant, body)
-    controller = checked_controller(plant, body.get("controller"), "controller")
+    req = validate(SimulationRequest, body)
+    plant = _plant(req.plant)
+    scenario = _scenario(plant, req)
+    controller = checked_controller(plant, req.controller, "controller")
     traj = simulate(plant, scenario, controller)
     return {
         **traj.to_dict(),
@@ -79,24 +88,19 @@ def run_simulation(body: dict[str, Any]) -> dict[str, Any]:
     }
 
 
-def _jacobian(plant: Plant, body: dict[str, Any]) -> tuple[np.ndarray, dict[str, Any] | None]:
+def _jacobian(plant: Plant, req: SessionRequest | ConvergenceRequest
+              ) -> tuple[np.ndarray, dict[str, Any] | None]:
     """Ĵ from the body (a matrix, or "probe" for the plant's default experiment)."""
-    raw = body.get("jacobian", "probe")
-    if raw is None or raw == "probe":
-        probe_spec = body.get("probe") or {}
-        if not isinstance(probe_spec, dict):
-            raise ParameterError("probe must be an object of probe fields", ("probe",))
+    if req.jacobian is None or req.jacobian == "probe":
         try:
-            result = _run_probe(plant, make_plan(plant, probe_spec))
+            result = _run_probe(plant, make_plan(plant, req.probe))
         except PidlabError as err:
             raise err.at("probe") from None
         summary = {"jacobian": result.jacobian.tolist(), "relative_error": result.relative_error,
                    "y0": result.y0.tolist()}
         jac = result.jacobian
-    elif isinstance(raw, str):
-        raise ParameterError("jacobian must be a q×p matrix or the string 'probe'", ("jacobian",))
     else:
-        jac = as_matrix(raw, "jacobian", (plant.n_outputs, plant.n_inputs))
+        jac = matrix(req.jacobian, "jacobian", (plant.n_outputs, plant.n_inputs))
         summary = None
     if not np.any(jac):
         raise ParameterError("jacobian is all zeros: learning needs to know which way each input "
@@ -104,45 +108,44 @@ def _jacobian(plant: Plant, body: dict[str, Any]) -> tuple[np.ndarray, dict[str,
     return jac, summary
 
 
-def convergence(body: dict[str, Any]) -> dict[str, Any]:
+def convergence(body: ConvergenceRequest | Body) -> dict[str, Any]:
     """``POST /api/convergence``: eq. 21's spectral radius and the safe η range."""
-    plant = _plant(body)
-    jac, _ = _jacobian(plant, body)
-    eta = body.get("eta", plant.defaults()["session"]["eta"])
-    eta = _positive(eta, "eta")
-    true_j = plant.exact_jacobian(_scenario(plant, body).u0)
+    req = validate(ConvergenceRequest, body)
+    plant = _plant(req.plant)
+    jac, _ = _jacobian(plant, req)
+    eta = float(plant.defaults()["session"]["eta"] if req.eta is None else req.eta)
+    true_j = plant.exact_jacobian(_scenario(plant, req).u0)
     return learning.convergence(true_j, jac, eta)
 
 
-def _positive(value: Any, name: str) -> float:
-    if isinstance(value, bool) or not isinstance(value, (int, float)) or not np.isfinite(value):
-        raise ParameterError(f"{name} must be a finite number", (name,))
-    if value <= 0:
-        raise ParameterError(f"{name} must be positive", (name,))
-    return float(value)
-
-
-def _weight(raw: Any, name: str, q: int) -> np.ndarray:
-    try:
-        arr = np.array(raw, dtype=float)
-    except (TypeError, ValueError):
-        raise ParameterError(f"{name} must be a list of {q} numbers (its diagonal)", (name,)) from None
-    if arr.ndim == 2:
-        mat = as_matrix(raw, name, (q, q))
-        if np.any(mat != np.diag(np.diag(mat))):
-            raise ParameterError(f"{name} must be diagonal (give its diagonal as a list)", (name,))
-        diag = np.diag(mat).copy()
-    else:
-        diag = as_vector(raw, name, q, "one per output")
-    if np.any(diag < 0):
-        raise ParameterError(f"{name} must not have negative entries", (name,))
-    return diag
-
-
-def _int_in(value: Any, name: str, lo: int, hi: int) -> int:
-    if isinstance(value, bool) or not isinstance(value, int) or not lo <= value <= hi:
-        raise ParameterError(f"{name} must be an integer from {lo} to {hi}", (name,))
-    return value
+def _weights(plant: Plant, given: Weights | None) -> dict[str, np.ndarray]:
+    """The diagonals of W_P, W_I, W_D (eqs. 23-25), each (q,)."""
+    defaults = validate(Weights, plant.defaults()["session"]["weights"])
+    q = plant.n_outputs
+    out: dict[str, np.ndarray] = {}
+    for name in ("W_P", "W_I", "W_D"):
+        raw = getattr(given, name, None) if given is not None else None
+        value = getattr(defaults, name) if raw is None else raw
+        if isinstance(value, list) and value and isinstance(value[0], list):
+            mat = matrix(value, name, (q, q))
+            off = np.argwhere(mat != np.diag(np.diag(mat)))
+            if off.size:
+                raise ParameterError(f"{name} must be diagonal (give its diagonal as a list)",
+                                     ("weights", name, int(off[0][0]), int(off[0][1])))
+            diag = np.diag(mat).copy()
+            if np.any(diag < 0):
+                k = int(np.nonzero(diag < 0)[0][0])
+                raise ParameterError(f"{name} must not have negative entries",
+                                     ("weights", name, k, k))
+        else:
+            try:
+                diag = vector(value, name, q, "one per output")
+            except PidlabError as err:
+                raise err.at("weights") from None
+        out[name] = diag
+    if not any(np.any(v) for v in out.values()):
+        raise ParameterError("all weights are zero: nothing to learn", ("weights",))
+    return out
 
 
 class SessionRun:
@@ -152,52 +155,35 @@ class SessionRun:
     object is driven by one thread; :meth:`stop` may be called from any thread.
     """
 
-    def __init__(self, body: dict[str, Any]) -> None:
-        plant = _plant(body)
+    def __init__(self, body: SessionRequest | Body) -> None:
+        req = validate(SessionRequest, body)
+        plant = _plant(req.plant)
         self.plant = plant
         defaults = plant.defaults()["session"]
-        self.scenario = _scenario(plant, body)
-        q = plant.n_outputs
-        weights = body.get("weights") or {}
-        if not isinstance(weights, dict):
-            raise ParameterError("weights must be an object with W_P, W_I, W_D", ("weights",))
-        unknown = set(weights) - {"W_P", "W_I", "W_D"}
-        if unknown:
-            raise ParameterError(f"unknown weight {sorted(unknown)[0]!r}; use W_P, W_I, W_D",
-                                 ("weights", sorted(unknown)[0]))
-        w: dict[str, np.ndarray] = {}
-        for name in ("W_P", "W_I", "W_D"):
-            raw = weights.get(name)
-            try:
-                w[name] = _weight(defaults["weights"][name] if raw is None else raw, name, q)
-            except PidlabError as err:
-                raise err.at("weights") from None
-        if not any(np.any(v) for v in w.values()):
-            raise ParameterError("all weights are zero: nothing to learn", ("weights",))
-        eta = _positive(body.get("eta", defaults["eta"]), "eta")
-        max_episodes = _int_in(body.get("max_episodes", defaults["max_episodes"]), "max_episodes",
-                               1, MAX_EPISODES)
+        self.scenario = _scenario(plant, req)
+        w = _weights(plant, req.weights)
+        eta = float(defaults["eta"] if req.eta is None else req.eta)
+        max_episodes = int(defaults["max_episodes"] if req.max_episodes is None
+                           else req.max_episodes)
         if max_episodes * self.scenario.n_samples > MAX_SESSION_SAMPLES:
             raise ParameterError(
                 f"max_episodes × samples per episode may be at most {MAX_SESSION_SAMPLES}: "
                 "use fewer episodes or a shorter duration", ("max_episodes",))
-        tolerance = body.get("tolerance", learning.StopRule.tolerance)
-        tolerance = _positive(tolerance, "tolerance")
-        patience = _int_in(body.get("patience", learning.StopRule.patience), "patience", 1, 1000)
-        self.jacobian, self.probe = _jacobian(plant, body)
-        init = body.get("initial_gains") or {}
-        if not isinstance(init, dict):
-            raise ParameterError("initial_gains must be an object with Kp, Ki, Kd", ("initial_gains",))
-        pid = checked_controller(plant, {"type": "pid", **{k: init.get(k) for k in ("Kp", "Ki", "Kd")}},
-                                 "initial_gains")
-        self.baseline: Controller = checked_controller(plant, body.get("baseline"), "baseline")
+        tolerance = learning.StopRule.tolerance if req.tolerance is None else req.tolerance
+        patience = learning.StopRule.patience if req.patience is None else req.patience
+        self.jacobian, self.probe = _jacobian(plant, req)
+        init = req.initial_gains
+        pid = checked_controller(
+            plant, {"type": "pid", **(init.model_dump(exclude_none=True) if init else {})},
+            "initial_gains")
+        self.baseline: Controller = checked_controller(plant, req.baseline, "baseline")
         self.law = LearningLaw(self.jacobian, w["W_P"], w["W_I"], w["W_D"], eta)
         self.learner = learning.Learner(plant, self.scenario, pid,
                                         self.law, learning.StopRule(max_episodes, tolerance, patience))
         self.convergence = learning.convergence(plant.exact_jacobian(self.scenario.u0),
                                                 self.jacobian, eta)
         self.request = {
-            "plant": body["plant"],
+            "plant": req.model_dump(include={"plant"}, exclude_none=True)["plant"],
             "scenario": self.scenario.to_dict(),
             "weights": {k: v.tolist() for k, v in w.items()},
             "eta": eta,
@@ -209,7 +195,7 @@ class SessionRun:
             "baseline": self.baseline.to_dict(),
         }
         if self.probe is not None:
-            self.request["probe"] = body.get("probe") or {}
+            self.request["probe"] = req.probe.model_dump(exclude_none=True) if req.probe else {}
         self._failure: str | None = None
         self._outcome: dict[str, Any] | None = None
         self._lock = threading.Lock()
@@ -225,8 +211,8 @@ class SessionRun:
         self.learner.stop()
 
     @property
-    def status(self) -> str:
-        return "failed" if self._failure else self.learner.status
+    def status(self) -> SessionStatus:
+        return SessionStatus.FAILED if self._failure else self.learner.status
 
     @property
     def reason(self) -> str | None:
@@ -265,7 +251,7 @@ class SessionRun:
 
     def _compare(self) -> dict[str, Any]:
         best = self.learner.best_gains()
-        pid = Controller("pid", best, np.zeros((self.plant.n_inputs, self.plant.n_states)))
+        pid = Pid.of(self.plant, best)
         out: dict[str, Any] = {}
         for name, ctrl in (("pid", pid), ("baseline", self.baseline)):
             traj = simulate(self.plant, self.scenario, ctrl, self.law)
@@ -276,10 +262,8 @@ class SessionRun:
         return out
 
 
-def prepare_session(body: dict[str, Any]) -> SessionRun:
+def prepare_session(body: SessionRequest | Body) -> SessionRun:
     """Validate a ``POST /api/sessions`` body and return the session, not yet run."""
-    if not isinstance(body, dict):
-        raise ParameterError("the body must be a JSON object", ())
     return SessionRun(body)
 
 
@@ -296,14 +280,14 @@ def session_document(
 
 
 def warmup() -> None:
-    """Load (or compile, on first use) the engine for every plant kind, so no user waits.
+    """Load (or compile, on first use) the engine for every catalog plant, so no user waits.
 
     The kernel is cached on disk by numba; a server calls this at start-up in a thread
-    and the container image calls it at build time.
+    and the container image calls it at build time. Each plant runs one short episode.
     """
-    for plant in ("catamaran", "quadruple-tank"):
-        run = prepare_session({"plant": plant, "max_episodes": 1,
-                               "scenario": {"duration": 30.0 if plant != "catamaran" else 1.0,
-                                            "control_start": 0.0}})
+    for plant_id in plants.plant_ids():
+        dt = plants.get_plant(plant_id).dt
+        run = prepare_session({"plant": plant_id, "max_episodes": 1,
+                               "scenario": {"duration": 30 * dt, "control_start": 0.0}})
         for _ in run:
             pass

@@ -14,6 +14,7 @@ from pidlab.core.errors import ParameterError
 from pidlab.core.plants.base import Plant
 from pidlab.core.scenario import Scenario
 from pidlab.core.simulate import LearningLaw, Trajectory, simulate
+from pidlab.core.status import SessionStatus
 
 #: What eq. 21 is, and what it does not promise (shown beside ρ and η_max).
 EQ21_LABEL = ("eq. 21 is the paper's condition for correcting the output with unit weights "
@@ -131,7 +132,7 @@ class Learner:
         self.law = law
         self.rule = rule
         self.gains = pid.gains.copy()
-        self.status = "running"
+        self.status = SessionStatus.RUNNING
         self.reason: str | None = None
         self.best_cost = float("inf")
         self.best_episode = 0
@@ -151,7 +152,7 @@ class Learner:
         previous: float | None = None
         for index in range(1, self.rule.max_episodes + 1):
             if self._stop.is_set():
-                self._end("stopped", f"stopped by the user after {index - 1} episodes")
+                self._end(SessionStatus.STOPPED, f"stopped by the user after {index - 1} episodes")
                 return
             entering = self.gains.copy()
             limit = COST_BLOWUP * first_cost if first_cost else np.inf
@@ -161,7 +162,7 @@ class Learner:
             if traj.diverged or not gains_ok or not np.isfinite(traj.cost):
                 what = traj.reason or "the gains became infinite"
                 self.gains = entering
-                self._end("diverged", self._diverged_reason(index, what))
+                self._end(SessionStatus.DIVERGED, self._diverged_reason(index, what))
                 return
             if traj.cost < self.best_cost:
                 self.best_cost, self.best_episode = traj.cost, index
@@ -173,12 +174,12 @@ class Learner:
                 change = abs(previous - traj.cost) / max(abs(previous), 1e-300)
                 flat = flat + 1 if change < self.rule.tolerance else 0
                 if flat >= self.rule.patience:
-                    self._end("converged", f"the episode cost stopped changing (less than "
+                    self._end(SessionStatus.CONVERGED, f"the episode cost stopped changing (less than "
                               f"{self.rule.tolerance:g} relative for {self.rule.patience} "
                               f"episodes) after {index} episodes")
                     return
             previous = traj.cost
-        self._end("max_episodes", f"reached the limit of {self.rule.max_episodes} episodes; the "
+        self._end(SessionStatus.MAX_EPISODES, f"reached the limit of {self.rule.max_episodes} episodes; the "
                   "cost was still changing")
 
     def _diverged_reason(self, index: int, what: str) -> str:
@@ -190,6 +191,6 @@ class Learner:
         return (f"the loop went unstable in episode {index}: {what}; {kept}. "
                 "Lower η or the weights, or use a smaller disturbance.")
 
-    def _end(self, status: str, reason: str) -> None:
+    def _end(self, status: SessionStatus, reason: str) -> None:
         self.status = status
         self.reason = reason

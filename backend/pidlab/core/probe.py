@@ -7,14 +7,17 @@ from typing import Any
 
 import numpy as np
 
+from pidlab.contract.limits import MAX_SAMPLES
+from pidlab.contract.messages import validate
+from pidlab.contract.requests import ProbeFields
 from pidlab.core.controllers import make_controller
+from pidlab.core.disturbances import Disturbance
 from pidlab.core.errors import ParameterError
-from pidlab.core.plants.base import Plant, as_vector
-from pidlab.core.scenario import Disturbance, Scenario, _number
+from pidlab.core.plants.base import Plant
+from pidlab.core.scenario import Scenario
+from pidlab.core.shapes import vector
 from pidlab.core.simulate import simulate
 
-PROBE_METHODS = ("one-step", "least-squares")
-MAX_REPEATS = 50
 #: Smallest probe step relative to the operating point: below it the plant's own drift
 #: and rounding swamp the one-sample response.
 MIN_STEP = 1e-6
@@ -72,17 +75,28 @@ class ProbeResult:
         }
 
 
-def make_plan(plant: Plant, spec: dict[str, Any]) -> ProbePlan:
-    """Build a :class:`ProbePlan` from a probe request body and the plant's defaults."""
+@dataclass(frozen=True)
+class Pulses(Disturbance):
+    """The probe's input pulses as a disturbance: the samples themselves, (N, p)."""
+
+    sequence: np.ndarray
+
+    def samples(self, t: np.ndarray, p: int) -> np.ndarray:
+        return self.sequence
+
+    def to_dict(self) -> dict[str, Any]:
+        return {"type": "pulses"}
+
+
+def make_plan(plant: Plant, spec: ProbeFields | dict[str, Any] | None) -> ProbePlan:
+    """Build a :class:`ProbePlan` from probe fields (a validated model, or a dict validated
+    here) and the plant's defaults."""
+    given = validate(ProbeFields, {} if spec is None else spec)
     d = plant.defaults()["probe"]
     p, q = plant.n_inputs, plant.n_outputs
-
-    def get(name: str, fallback: Any) -> Any:
-        value = spec.get(name)
-        return fallback if value is None else value
-
-    u0 = as_vector(get("u0", d["u0"]), "u0", p, "one per input")
-    delta_u = as_vector(get("delta_u", d["delta_u"]), "delta_u", p, "one per input")
+    u0 = vector(d["u0"] if given.u0 is None else given.u0, "u0", p, "one per input")
+    delta_u = vector(d["delta_u"] if given.delta_u is None else given.delta_u, "delta_u", p,
+                     "one per input")
     if np.any(delta_u == 0):
         j = int(np.nonzero(delta_u == 0)[0][0])
         raise ParameterError(f"delta_u[{j}] is zero: every input needs a non-zero probe step",
@@ -93,30 +107,18 @@ def make_plan(plant: Plant, spec: dict[str, Any]) -> ProbePlan:
         raise ParameterError(
             f"delta_u[{j}] is too small to measure: use at least {MIN_STEP:g} × max(1, |u0[{j}]|)",
             ("delta_u", j))
-    settle_time = _number(get("settle_time", d["settle_time"]), "settle_time")
-    spacing = _number(get("spacing", d["spacing"]), "spacing")
-    if not np.isfinite(settle_time) or settle_time < 0:
-        raise ParameterError("settle_time must be a non-negative number of seconds", ("settle_time",))
-    if not np.isfinite(spacing) or spacing < 2 * plant.dt:
+    settle_time = float(d["settle_time"] if given.settle_time is None else given.settle_time)
+    spacing = float(d["spacing"] if given.spacing is None else given.spacing)
+    if spacing < 2 * plant.dt:
         raise ParameterError(f"spacing must be at least two samples ({2 * plant.dt:g} s)", ("spacing",))
-    method = get("method", "one-step")
-    if method not in PROBE_METHODS:
-        raise ParameterError("method must be 'one-step' or 'least-squares'", ("method",))
-    repeats = get("repeats", 1)
-    if isinstance(repeats, bool) or not isinstance(repeats, int) or not 1 <= repeats <= MAX_REPEATS:
-        raise ParameterError(f"repeats must be an integer from 1 to {MAX_REPEATS}", ("repeats",))
-    noise = spec.get("noise_std")
-    noise_std = None if noise is None else as_vector(noise, "noise_std", q, "one per output")
-    if noise_std is not None and np.any(noise_std < 0):
-        raise ParameterError("noise_std must not be negative", ("noise_std",))
-    seed = get("seed", 0)
-    if isinstance(seed, bool) or not isinstance(seed, int) or seed < 0:
-        raise ParameterError("seed must be a non-negative integer", ("seed",))
-    n_pulses = repeats * p
-    duration = settle_time + n_pulses * spacing
-    if duration / plant.dt > 100_000:
-        raise ParameterError("the probe is too long: at most 100000 samples", ("spacing",))
-    return ProbePlan(u0, delta_u, settle_time, spacing, method, repeats, noise_std, seed)
+    repeats = given.repeats or 1
+    noise_std = None if given.noise_std is None else vector(given.noise_std, "noise_std", q,
+                                                            "one per output")
+    duration = settle_time + repeats * p * spacing
+    if duration / plant.dt > MAX_SAMPLES:
+        raise ParameterError(f"the probe is too long: at most {MAX_SAMPLES} samples", ("spacing",))
+    return ProbePlan(u0, delta_u, settle_time, spacing, given.method or "one-step", repeats,
+                     noise_std, given.seed or 0)
 
 
 def run_probe(plant: Plant, plan: ProbePlan) -> ProbeResult:
@@ -133,7 +135,7 @@ def run_probe(plant: Plant, plan: ProbePlan) -> ProbeResult:
     pulses[k_pulse, np.arange(n_pulses) % p] = signs * plan.delta_u[np.arange(n_pulses) % p]
     scenario = Scenario(
         duration=duration, control_start=duration, x0=plant.probe_initial_state(plan.u0),
-        u0=plan.u0, reference=np.zeros(q), disturbance=Disturbance("sequence", sequence=pulses),
+        u0=plan.u0, reference=np.zeros(q), disturbance=Pulses(pulses),
         noise_std=plan.noise_std if plan.noise_std is not None else np.zeros(q),
         seed=plan.seed, dt=dt,
     )

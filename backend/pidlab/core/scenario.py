@@ -2,49 +2,20 @@
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from functools import cached_property
 from typing import Any
 
 import numpy as np
 
-from pidlab.core.errors import ParameterError, PidlabError
-from pidlab.core.plants.base import Plant, as_vector
-
-MAX_STEPS = 100_000
-DISTURBANCE_TYPES = ("none", "wave", "step")
-
-
-@dataclass(frozen=True)
-class Disturbance:
-    """An input disturbance w(t) added to u, sampled at each t_k and held over the sample."""
-
-    type: str = "none"
-    amplitude: np.ndarray = field(default_factory=lambda: np.zeros(0))
-    frequency: float = 0.0
-    phase: np.ndarray = field(default_factory=lambda: np.zeros(0))
-    time: float = 0.0
-    #: type "sequence" (internal, e.g. probe pulses): the samples themselves, (N, p)
-    sequence: np.ndarray | None = None
-
-    def samples(self, t: np.ndarray, p: int) -> np.ndarray:
-        """w(t_k) for every sample time: (N,) → (N, p)."""
-        if self.type == "wave":
-            return self.amplitude * np.sin(2 * np.pi * self.frequency * t[:, None] + self.phase)
-        if self.type == "step":
-            # A sample at the step time already sees the step (t_k >= time, with rounding slack).
-            return np.where(t[:, None] >= self.time - 1e-9, self.amplitude, 0.0)
-        if self.type == "sequence" and self.sequence is not None:
-            return self.sequence
-        return np.zeros((t.shape[0], p))
-
-    def to_dict(self) -> dict[str, Any]:
-        if self.type == "wave":
-            return {"type": "wave", "amplitude": self.amplitude.tolist(),
-                    "frequency": self.frequency, "phase": self.phase.tolist()}
-        if self.type == "step":
-            return {"type": "step", "time": self.time, "amplitude": self.amplitude.tolist()}
-        return {"type": "none"}
+from pidlab.contract.limits import MAX_SAMPLES
+from pidlab.contract.messages import validate
+from pidlab.contract.requests import ScenarioSpec
+from pidlab.core import disturbances
+from pidlab.core.disturbances import Disturbance
+from pidlab.core.errors import ParameterError
+from pidlab.core.plants.base import Plant
+from pidlab.core.shapes import vector
 
 
 @dataclass(frozen=True)
@@ -116,85 +87,48 @@ class Scenario:
         }
 
 
-def _number(value: Any, name: str) -> float:
-    if isinstance(value, bool) or not isinstance(value, (int, float)):
-        raise ParameterError(f"{name} must be a number", (name,))
-    out = float(value)
-    if not np.isfinite(out):
-        raise ParameterError(f"{name} must be a finite number", (name,))
-    return out
-
-
-def make_scenario(plant: Plant, spec: dict[str, Any] | None) -> Scenario:
+def make_scenario(plant: Plant, spec: ScenarioSpec | dict[str, Any] | None) -> Scenario:
     """Build a :class:`Scenario` from a request's ``scenario`` object and the plant's defaults.
+
+    ``spec`` is a validated model, or a dict validated here.
 
     Raises
     ------
     PidlabError
         With ``loc`` relative to the scenario object (callers prefix ``"scenario"``).
     """
-    spec = dict(spec or {})
-    spec.pop("name", None)  # the label of a default scenario (e.g. "paper-wave"), informative only
-    base = plant.defaults()["scenario"]
-    unknown = set(spec) - set(base)
-    if unknown:
-        name = sorted(unknown)[0]
-        raise ParameterError(f"unknown scenario field {name!r}", (name,))
-    merged = {**base, **{k: v for k, v in spec.items() if v is not None}}
+    given = validate(ScenarioSpec, spec or {})
+    base = validate(ScenarioSpec, plant.defaults()["scenario"])
+
+    def pick(name: str) -> Any:
+        value = getattr(given, name)
+        return getattr(base, name) if value is None else value
+
     n, p, q = plant.n_states, plant.n_inputs, plant.n_outputs
     dt = plant.dt
-    duration = _number(merged["duration"], "duration")
-    if duration <= 0:
-        raise ParameterError("duration must be a positive number of seconds", ("duration",))
-    if duration / dt + 1 > MAX_STEPS:
+    duration = float(pick("duration"))
+    if duration / dt + 1 > MAX_SAMPLES:
         raise ParameterError(
-            f"duration is too long: at most {MAX_STEPS} samples of {dt} s "
-            f"({(MAX_STEPS - 1) * dt:g} s) per episode",
+            f"duration is too long: at most {MAX_SAMPLES} samples of {dt} s "
+            f"({(MAX_SAMPLES - 1) * dt:g} s) per episode",
             ("duration",),
         )
-    control_start = _number(merged["control_start"], "control_start")
-    if not 0 <= control_start < duration:
+    control_start = float(pick("control_start"))
+    if control_start >= duration:
         raise ParameterError(
             f"control_start must be between 0 and the duration ({duration:g} s)", ("control_start",)
         )
-    x0 = as_vector(merged["x0"], "x0", n, "one per state")
-    u0 = as_vector(merged["u0"], "u0", p, "one per input")
-    reference = as_vector(merged["reference"], "reference", q, "one per output")
-    noise_std = as_vector(merged["noise_std"], "noise_std", q, "one per output")
-    if np.any(noise_std < 0):
-        raise ParameterError("noise_std must not be negative", ("noise_std",))
-    seed = merged["seed"]
-    if isinstance(seed, bool) or not isinstance(seed, int) or seed < 0:
-        raise ParameterError("seed must be a non-negative integer", ("seed",))
-    disturbance = _disturbance(merged["disturbance"], base["disturbance"], p)
-    return Scenario(duration, control_start, x0, u0, reference, disturbance, noise_std, seed, dt)
+    return Scenario(
+        duration=duration,
+        control_start=control_start,
+        x0=vector(pick("x0"), "x0", n, "one per state"),
+        u0=vector(pick("u0"), "u0", p, "one per input"),
+        reference=vector(pick("reference"), "reference", q, "one per output"),
+        disturbance=disturbances.build(pick("disturbance"), base.disturbance or _NONE, p),
+        noise_std=vector(pick("noise_std"), "noise_std", q, "one per output"),
+        seed=int(pick("seed")),
+        dt=dt,
+    )
 
 
-def _disturbance(spec: Any, default: dict[str, Any], p: int) -> Disturbance:
-    if not isinstance(spec, dict):
-        raise ParameterError("disturbance must be an object with a 'type'", ("disturbance",))
-    kind = spec.get("type", "none")
-    if kind not in DISTURBANCE_TYPES:
-        raise ParameterError(
-            f"disturbance type must be one of {', '.join(DISTURBANCE_TYPES)}",
-            ("disturbance", "type"),
-        )
-    if kind == "none":
-        return Disturbance("none", np.zeros(p), 0.0, np.zeros(p))
-    fallback = default if default.get("type") == kind else {}
-
-    def field_(name: str, fill: Any) -> Any:
-        return spec.get(name, fallback.get(name, fill))
-
-    try:
-        amplitude = as_vector(field_("amplitude", [1.0] * p), "amplitude", p, "one per input")
-        if kind == "wave":
-            frequency = _number(field_("frequency", 1.0), "frequency")
-            if frequency < 0:
-                raise ParameterError("frequency must not be negative (Hz)", ("frequency",))
-            phase = as_vector(field_("phase", [0.0] * p), "phase", p, "one per input, rad")
-            return Disturbance("wave", amplitude, frequency, phase)
-        time = _number(field_("time", 0.0), "time")
-        return Disturbance("step", amplitude, 0.0, np.zeros(p), time)
-    except PidlabError as err:
-        raise err.at("disturbance") from None
+_NONE = disturbances.SPEC.validate_python({"type": "none"})

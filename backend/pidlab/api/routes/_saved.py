@@ -11,8 +11,10 @@ from starlette.responses import Response
 
 from pidlab.api.deps import CoreRunner
 from pidlab.api.errors import problem
-from pidlab.api.present import iso, owner_names, plant_label
+from pidlab.api.present import iso, owner_names
 from pidlab.api.responses import JSONResponse, RawJSONResponse
+from pidlab.contract.plants import plant_label
+from pidlab.contract.requests import ProbeRequest, SimulationRequest
 from pidlab.core import catalog
 from pidlab.encoding import dumps
 from pidlab.service.identity import Credentials, Identity
@@ -26,8 +28,8 @@ def _plant_names() -> dict[str, str]:
 
 
 def _run_and_encode(
-    job: Callable[[dict[str, Any]], dict[str, Any]],
-    body: dict[str, Any],
+    job: Callable[[Any], dict[str, Any]],
+    body: ProbeRequest | SimulationRequest,
     kind: ResultKind,
     store: Store,
     identity: Identity,
@@ -38,15 +40,15 @@ def _run_and_encode(
         return dumps(result)
     result_id = new_id()
     saved = {**result, "id": result_id}
-    store.results.save(kind, result_id, owner=identity.id, plant=plant_label(body["plant"]),
+    store.results.save(kind, result_id, owner=identity.id, plant=plant_label(body.plant),
                       created_at=time.time(), result=saved)
     return dumps(saved)
 
 
 async def run(
     core: CoreRunner,
-    job: Callable[[dict[str, Any]], dict[str, Any]],
-    body: dict[str, Any],
+    job: Callable[[Any], dict[str, Any]],
+    body: ProbeRequest | SimulationRequest,
     kind: ResultKind,
     store: Store,
     identity: Identity,

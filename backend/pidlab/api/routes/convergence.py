@@ -6,7 +6,6 @@ from fastapi import APIRouter
 from starlette.responses import Response
 
 from pidlab.api.deps import CoreDep
-from pidlab.api.present import to_core
 from pidlab.api.responses import JSONResponse
 from pidlab.api.schemas import Convergence, ConvergenceRequest
 from pidlab.core import jobs
@@ -17,4 +16,4 @@ router = APIRouter(prefix="/api/convergence", tags=["convergence"])
 @router.post("", response_model=Convergence)
 async def convergence(body: ConvergenceRequest, core: CoreDep) -> Response:
     """Spectral radius of I − η J Ĵᵀ, the η bound and a verdict in words."""
-    return JSONResponse(await core(jobs.convergence, to_core(body)))
+    return JSONResponse(await core(jobs.convergence, body))

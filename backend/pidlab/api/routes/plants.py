@@ -7,7 +7,6 @@ from starlette.responses import Response
 
 from pidlab.api.deps import CoreDep
 from pidlab.api.errors import problem
-from pidlab.api.present import to_core
 from pidlab.api.responses import JSONResponse
 from pidlab.api.schemas import DescribeRequest, PlantDocument, PlantSummary, Problem
 from pidlab.core import catalog
@@ -25,7 +24,7 @@ async def list_plants(core: CoreDep) -> Response:
 @router.post("/describe", response_model=PlantDocument)
 async def describe(body: DescribeRequest, core: CoreDep) -> Response:
     """The plant document of any plant spec, custom state-space models included."""
-    return JSONResponse(await core(catalog.describe, to_core(body)["plant"]))
+    return JSONResponse(await core(catalog.describe, body.plant))
 
 
 @router.get("/{plant_id}", response_model=PlantDocument, responses={404: {"model": Problem}})

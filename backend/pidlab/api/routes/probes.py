@@ -8,7 +8,6 @@ from fastapi import APIRouter, Query
 from starlette.responses import Response
 
 from pidlab.api.deps import CoreDep, CredentialsDep, IdentityDep, StoreDep
-from pidlab.api.present import to_core
 from pidlab.api.routes import _saved
 from pidlab.api.schemas import ProbeRequest, ProbeResult, Problem, SavedItem
 from pidlab.core import jobs
@@ -27,7 +26,7 @@ async def run_probe(
     save: Annotated[bool, Query(description="keep the result; it then carries an id")] = False,
 ) -> Response:
     """Run the Jacobian experiment: input j pulsed at settle_time + j·spacing."""
-    return await _saved.run(core, jobs.run_probe, to_core(body), "probe", store, identity, save)
+    return await _saved.run(core, jobs.run_probe, body, "probe", store, identity, save)
 
 
 @router.get("", response_model=list[SavedItem])

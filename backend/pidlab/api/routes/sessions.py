@@ -12,7 +12,7 @@ from starlette.responses import Response
 
 from pidlab.api.deps import CoreDep, CredentialsDep, IdentityDep, ManagerDep
 from pidlab.api.errors import problem
-from pidlab.api.present import iso, owner_names, session_document, to_core
+from pidlab.api.present import iso, owner_names, session_document
 from pidlab.api.responses import JSONResponse, RawJSONResponse, download
 from pidlab.api.schemas import (
     Problem,
@@ -52,12 +52,13 @@ def _document(manager: SessionManager, credentials: Credentials, identity: Ident
 async def create_session(body: SessionRequest, manager: ManagerDep, identity: IdentityDep,
                          core: CoreDep) -> Response:
     """Start a learning session; it is queued and runs in the background."""
-    active = await core(_prepare_and_submit, manager, to_core(body), identity.id)
+    active = await core(_prepare_and_submit, manager, body, identity.id)
     # the status it was created with; a short session may have ended by now already
     return JSONResponse({"id": active.id, "status": "queued"}, status_code=201)
 
 
-def _prepare_and_submit(manager: SessionManager, body: dict[str, Any], owner: str) -> ActiveSession:
+def _prepare_and_submit(manager: SessionManager, body: SessionRequest, owner: str
+                        ) -> ActiveSession:
     return manager.submit(jobs.prepare_session(body), owner=owner)
 
 

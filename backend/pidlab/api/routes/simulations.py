@@ -8,7 +8,6 @@ from fastapi import APIRouter, Query
 from starlette.responses import Response
 
 from pidlab.api.deps import CoreDep, CredentialsDep, IdentityDep, StoreDep
-from pidlab.api.present import to_core
 from pidlab.api.routes import _saved
 from pidlab.api.schemas import Problem, SavedItem, SimulationRequest, SimulationResult
 from pidlab.core import jobs
@@ -27,7 +26,7 @@ async def run_simulation(
     save: Annotated[bool, Query(description="keep the result; it then carries an id")] = False,
 ) -> Response:
     """Simulate one closed loop and measure it."""
-    return await _saved.run(core, jobs.run_simulation, to_core(body), "simulation", store, identity, save)
+    return await _saved.run(core, jobs.run_simulation, body, "simulation", store, identity, save)
 
 
 @router.get("", response_model=list[SavedItem])

@@ -9,8 +9,6 @@ from typing import Any
 import control
 import numpy as np
 
-from pidlab.core.errors import DimensionError, ParameterError
-
 # Kernel plant kinds understood by the compiled engine (pidlab.core.simulate).
 KIND_LINEAR = 0
 KIND_QUADRUPLE_TANK = 1
@@ -98,6 +96,9 @@ class Plant(ABC):
     #: |y| or |u| beyond this means the loop has blown up (in the plant's units).
     divergence_limit: float = 1e6
     params: dict[str, Any]
+    #: The parameters ``{"id", "params"}`` takes, as a small schema the page renders:
+    #: ``[{"name", "label", "type": "choice", "choices": [{"value", "label"}], "default"}]``.
+    parameters: tuple[dict[str, Any], ...] = ()
 
     @property
     def n_inputs(self) -> int:
@@ -161,6 +162,7 @@ class Plant(ABC):
             "dt": self.dt,
             "linear": self.linear,
             "input_limits": self.input_limits(),
+            "parameters": [dict(p) for p in self.parameters],
         }
 
     def input_limits(self) -> dict[str, list[float]] | None:
@@ -169,41 +171,3 @@ class Plant(ABC):
         if km.u_lo is None or km.u_hi is None:
             return None
         return {"min": km.u_lo.tolist(), "max": km.u_hi.tolist()}
-
-
-def as_matrix(value: Any, name: str, shape: tuple[int | None, int | None]) -> np.ndarray:
-    """Convert ``value`` to a finite 2-D float array of the given shape (None = any)."""
-    try:
-        arr = np.array(value, dtype=float)
-    except (TypeError, ValueError):
-        raise DimensionError(f"{name} must be a matrix of numbers (a list of rows)", (name,)) from None
-    if arr.ndim == 1 and shape[0] == 1:
-        arr = arr.reshape(1, -1)
-    if arr.ndim != 2:
-        raise DimensionError(f"{name} must be a matrix (a list of rows)", (name,))
-    rows, cols = shape
-    if (rows is not None and arr.shape[0] != rows) or (cols is not None and arr.shape[1] != cols):
-        want = f"{rows if rows is not None else 'any'}×{cols if cols is not None else 'any'}"
-        raise DimensionError(
-            f"{name} must be {want}, got {arr.shape[0]}×{arr.shape[1]}", (name,)
-        )
-    if not np.isfinite(arr).all():
-        raise ParameterError(f"{name} must contain only finite numbers", (name,))
-    return arr
-
-
-def as_vector(value: Any, name: str, length: int, what: str = "") -> np.ndarray:
-    """Convert ``value`` (a list, or a scalar broadcast) to a finite (length,) float array."""
-    try:
-        arr = np.array(value, dtype=float)
-    except (TypeError, ValueError):
-        raise DimensionError(f"{name} must be a list of numbers", (name,)) from None
-    if arr.ndim == 0:
-        arr = np.full(length, float(arr))
-    if arr.ndim != 1 or arr.shape[0] != length:
-        got = arr.shape[0] if arr.ndim == 1 else f"an array of shape {arr.shape}"
-        per = f" ({what})" if what else ""
-        raise DimensionError(f"{name} must have {length} entries{per}, got {got}", (name,))
-    if not np.isfinite(arr).all():
-        raise ParameterError(f"{name} must contain only finite numbers", (name,))
-    return arr

@@ -6,6 +6,10 @@ from collections.abc import Callable
 from functools import lru_cache
 from typing import Any
 
+from pydantic import TypeAdapter
+
+from pidlab.contract.messages import validate_as
+from pidlab.contract.plants import PlantSpec, StateSpaceSpec
 from pidlab.core.errors import ParameterError, UnknownPlantError
 from pidlab.core.plants.base import Plant
 from pidlab.core.plants.catamaran import Catamaran
@@ -38,38 +42,22 @@ def get_plant(plant_id: str, params: dict[str, Any] | None = None) -> Plant:
     params = params or {}
     if plant_id == "catamaran" and params:
         raise ParameterError("the catamaran has no parameters", ("params",))
+    return _cached(plant_id, tuple(sorted(params.items())))
+
+
+_PLANT = TypeAdapter(PlantSpec)
+
+
+def resolve(spec: PlantSpec | dict[str, Any]) -> Plant:
+    """Turn a request's ``plant`` (id, ``{"id", "params"}`` or state-space; a validated
+    model, or raw JSON validated here) into a Plant. Errors are located relative to the
+    plant field."""
+    checked = validate_as(_PLANT, spec) if not isinstance(spec, str) else spec
+    if isinstance(checked, str):
+        return get_plant(checked)
+    if isinstance(checked, StateSpaceSpec):
+        return StateSpacePlant(checked)
     try:
-        key = tuple(sorted(params.items()))
-        hash(key)
-    except TypeError:
-        return _FACTORIES[plant_id](params)
-    return _cached(plant_id, key)
-
-
-def resolve(spec: Any) -> Plant:
-    """Turn a request's ``plant`` (id, ``{"id", "params"}`` or state-space) into a Plant.
-
-    Errors are located relative to the plant field.
-    """
-    if isinstance(spec, str):
-        return get_plant(spec)
-    if not isinstance(spec, dict):
-        raise ParameterError("plant must be a catalog id or an object", ())
-    if spec.get("type") == "state-space":
-        return StateSpacePlant(spec)
-    if "id" in spec:
-        params = spec.get("params") or {}
-        if not isinstance(params, dict):
-            raise ParameterError("params must be an object", ("params",))
-        plant_id = spec["id"]
-        if not isinstance(plant_id, str):
-            raise ParameterError("id must be a string", ("id",))
-        try:
-            return get_plant(plant_id, params)
-        except UnknownPlantError as err:
-            raise err.at("id") from None
-    raise ParameterError(
-        "plant must be a catalog id, {\"id\": ..., \"params\": {...}}, or "
-        "{\"type\": \"state-space\", \"A\", \"B\", \"C\", \"dt\", ...}",
-        (),
-    )
+        return get_plant(checked.id, checked.params)
+    except UnknownPlantError as err:
+        raise err.at("id") from None

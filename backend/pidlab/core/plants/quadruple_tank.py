@@ -51,6 +51,11 @@ class QuadrupleTank(Plant):
     dt = DT
     linear = False
     divergence_limit = 1e6
+    parameters = ({
+        "name": "operating_point", "label": "Operating point", "type": "choice", "default": "P-",
+        "choices": [{"value": "P-", "label": "P− (minimum phase)"},
+                    {"value": "P+", "label": "P+ (non-minimum phase)"}],
+    },)
 
     def __init__(self, params: dict[str, Any] | None = None) -> None:
         params = dict(params or {})

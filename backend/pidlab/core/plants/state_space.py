@@ -6,19 +6,12 @@ from typing import Any
 
 import numpy as np
 
+from pidlab.contract.messages import validate
+from pidlab.contract.plants import StateSpaceSpec
 from pidlab.core.errors import ParameterError
-from pidlab.core.plants.base import (
-    KIND_LINEAR,
-    KernelModel,
-    LinearModel,
-    Plant,
-    Signal,
-    as_matrix,
-    zoh,
-)
+from pidlab.core.plants.base import KIND_LINEAR, KernelModel, LinearModel, Plant, Signal, zoh
+from pidlab.core.shapes import matrix
 
-MAX_STATES = 50
-MAX_SIGNALS = 10
 #: Larger model entries are a units problem, and overflow the discretisation or the LQR.
 MAX_ENTRY = 1e9
 
@@ -33,44 +26,35 @@ class StateSpacePlant(Plant):
     id = "state-space"
     linear = True
 
-    def __init__(self, spec: dict[str, Any]) -> None:
-        a = as_matrix(spec.get("A"), "A", (None, None))
+    def __init__(self, spec: StateSpaceSpec | dict[str, Any]) -> None:
+        spec = validate(StateSpaceSpec, spec)
+        a = matrix(spec.A, "A", (None, None))
         n = a.shape[0]
         if a.shape != (n, n):
             raise ParameterError(f"A must be square, got {a.shape[0]}×{a.shape[1]}", ("A",))
-        if n > MAX_STATES:
-            raise ParameterError(f"A may have at most {MAX_STATES} states, got {n}", ("A",))
-        b = as_matrix(spec.get("B"), "B", (n, None))
-        c = as_matrix(spec.get("C"), "C", (None, n))
+        b = matrix(spec.B, "B", (n, None))
+        c = matrix(spec.C, "C", (None, n))
         p, q = b.shape[1], c.shape[0]
-        if p > MAX_SIGNALS or q > MAX_SIGNALS:
-            raise ParameterError(f"at most {MAX_SIGNALS} inputs and outputs are supported", ("B",))
-        d_raw = spec.get("D")
-        d = np.zeros((q, p)) if d_raw is None else as_matrix(d_raw, "D", (q, p))
+        d = np.zeros((q, p)) if spec.D is None else matrix(spec.D, "D", (q, p))
         if np.any(d != 0):
+            i, j = np.argwhere(d != 0)[0]
             raise ParameterError(
                 "D must be zero: the PID learning law needs the input to reach the output one "
                 "sample later (J = CΓ)",
-                ("D",),
+                ("D", int(i), int(j)),
             )
         for name, mat in (("A", a), ("B", b), ("C", c)):
             if np.abs(mat).max(initial=0.0) > MAX_ENTRY:
+                i, j = np.argwhere(np.abs(mat) > MAX_ENTRY)[0]
                 raise ParameterError(f"{name} has entries beyond ±{MAX_ENTRY:g}: rescale the model's "
-                                     "units", (name,))
-        dt_raw = spec.get("dt")
-        if dt_raw is None:
-            raise ParameterError("dt (the sample time in seconds) is required", ("dt",))
-        dt = float(dt_raw) if isinstance(dt_raw, (int, float)) and not isinstance(dt_raw, bool) else np.nan
-        if not np.isfinite(dt) or dt <= 0:
-            raise ParameterError(f"dt must be a positive number of seconds, got {dt_raw}", ("dt",))
-        domain = spec.get("domain", "continuous")
-        if domain not in ("continuous", "discrete"):
-            raise ParameterError("domain must be 'continuous' or 'discrete'", ("domain",))
+                                     "units", (name, int(i), int(j)))
+        dt = spec.dt
+        domain = spec.domain or "continuous"
         self.dt = dt
         self.domain = domain
-        self.name = spec.get("name") or f"Custom state-space ({n} states, {p} inputs, {q} outputs)"
-        self.inputs = _signals(spec.get("input_names"), p, "u", "input_names")
-        self.outputs = _signals(spec.get("output_names"), q, "y", "output_names")
+        self.name = spec.name or f"Custom state-space ({n} states, {p} inputs, {q} outputs)"
+        self.inputs = _signals(spec.input_names, p, "u", "input_names")
+        self.outputs = _signals(spec.output_names, q, "y", "output_names")
         self.states = tuple(Signal(f"x{i + 1}", "") for i in range(n))
         self._model = LinearModel(a, b, c, d, dt if domain == "discrete" else 0.0)
         if domain == "discrete":
@@ -134,9 +118,9 @@ class StateSpacePlant(Plant):
         }
 
 
-def _signals(names: Any, count: int, prefix: str, field: str) -> tuple[Signal, ...]:
+def _signals(names: list[str] | None, count: int, prefix: str, field: str) -> tuple[Signal, ...]:
     if names is None:
         return tuple(Signal(f"{prefix}{i + 1}", "") for i in range(count))
-    if not isinstance(names, list) or len(names) != count or not all(isinstance(s, str) for s in names):
-        raise ParameterError(f"{field} must be a list of {count} names", (field,))
+    if len(names) != count:
+        raise ParameterError(f"{field} must be a list of {count} names, got {len(names)}", (field,))
     return tuple(Signal(s, "") for s in names)

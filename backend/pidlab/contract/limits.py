@@ -1,0 +1,32 @@
+"""Every size limit of a request, in one place: the contract and the core both import these.
+
+They bound what one request may cost the server (memory and CPU), not what is physically
+meaningful; the core's own checks (lengths against the plant, definiteness, ...) come on top.
+"""
+
+from __future__ import annotations
+
+#: States of a custom state-space model.
+MAX_STATES = 50
+#: Inputs or outputs of any plant (and so rows/columns of gains, weights, Jacobians).
+MAX_SIGNALS = 10
+#: Episodes of one learning session.
+MAX_EPISODES = 1000
+#: Repeats of a least-squares probe experiment.
+MAX_REPEATS = 50
+#: Samples of one episode (or of one probe experiment).
+MAX_SAMPLES = 100_000
+#: Episodes × samples per episode of one session.
+MAX_SESSION_SAMPLES = 20_000_000
+#: Episodes of flat cost a session waits for before it stops as converged.
+MAX_PATIENCE = 1000
+#: Largest seed: an integer a JavaScript number holds exactly.
+MAX_SEED = 2**53
+#: Longest name (of a model, a signal, a scenario).
+MAX_NAME = 100
+#: Longest catalog plant id and parameter name.
+MAX_ID = 64
+#: Parameters of a catalog plant.
+MAX_PARAMS = 20
+#: Longest text value of a plant parameter.
+MAX_TEXT = 1000

@@ -1,0 +1,217 @@
+"""Every request body of the API (and of ``pidlab run``), as pydantic models.
+
+Requests are checked here for types, finiteness, signs and sizes; whether a vector has
+the right length for the plant is the core's business (it raises a ``PidlabError``
+located in the body). Vectors may be a single number, which the core broadcasts. Every
+field left out falls back to the plant's default inside the core, so the API and the CLI
+share one set of defaults.
+"""
+
+from __future__ import annotations
+
+from typing import TYPE_CHECKING, Annotated, Any, Literal
+
+from pydantic import ConfigDict, Field
+
+from pidlab.contract.limits import MAX_EPISODES, MAX_PATIENCE, MAX_REPEATS
+from pidlab.contract.plants import PlantRef, PlantSpec, StateSpaceSpec
+from pidlab.contract.types import (
+    ContractModel,
+    FiniteFloat,
+    InputVector,
+    Name,
+    NonNegative,
+    NonNegativeOutputs,
+    OutputVector,
+    Positive,
+    Seed,
+    SignalMatrix,
+    StateVector,
+    Weight,
+    tagged_union,
+)
+from pidlab.core import controllers, disturbances
+
+# Example bodies for the OpenAPI page (and schemathesis's example phase).
+_J_EQ33 = [[8.3e-05, 6.3e-05], [-2.9e-04, 3.69e-04]]
+PROBE_EXAMPLES: Any = [
+    {"plant": "catamaran"},
+    {"plant": "catamaran", "u0": [10, 10], "delta_u": [20, 30], "settle_time": 4.0,
+     "spacing": 3.0},
+    {"plant": "quadruple-tank", "method": "least-squares", "repeats": 3,
+     "noise_std": [0.01, 0.01], "seed": 1},
+]
+SIMULATION_EXAMPLES: Any = [
+    {"plant": "catamaran"},
+    {"plant": "catamaran", "controller": {"type": "pid", "Kp": [[94.47, -128.88], [73.48, 164.43]],
+                                          "Kd": [[9.01, -11.94], [7.01, 15.23]]}},
+    {"plant": {"id": "quadruple-tank", "params": {"operating_point": "P+"}},
+     "controller": {"type": "none"}},
+]
+SESSION_EXAMPLES: Any = [
+    {"plant": "catamaran"},
+    {"plant": "catamaran", "weights": {"W_P": [100, 5000], "W_I": [0, 0], "W_D": [100, 1]},
+     "eta": 1.0, "jacobian": _J_EQ33, "max_episodes": 52},
+]
+CONVERGENCE_EXAMPLES: Any = [
+    {"plant": "catamaran", "eta": 1.0},
+    {"plant": "catamaran", "jacobian": _J_EQ33, "eta": 2000.0},
+]
+DESCRIBE_EXAMPLES: Any = [
+    {"plant": "quadruple-tank"},
+    {"plant": {"type": "state-space", "A": [[0, 1], [-2, -3]], "B": [[0], [1]], "C": [[1, 0]],
+               "dt": 0.05}},
+]
+
+
+def _examples(examples: Any) -> ConfigDict:
+    return ConfigDict(extra="forbid", allow_inf_nan=False, json_schema_extra={"examples": examples})
+
+
+if TYPE_CHECKING:
+    DisturbanceSpec = disturbances.DisturbanceSpec
+    ControllerSpec = controllers.ControllerSpec
+else:
+    DisturbanceSpec = disturbances.Spec
+    ControllerSpec = controllers.Spec
+
+
+def _jacobian_kind(value: Any) -> str | None:
+    if isinstance(value, list):
+        return "jacobian-matrix"
+    return "jacobian-probe" if value == "probe" else None
+
+
+if TYPE_CHECKING:
+    JacobianSpec = list[list[float]] | Literal["probe"]
+else:
+    JacobianSpec = tagged_union(
+        {"jacobian-matrix": SignalMatrix, "jacobian-probe": Literal["probe"]}, _jacobian_kind,
+        error_type="jacobian",
+        message="must be a q×p matrix (outputs × inputs, a list of rows) or the string 'probe'")
+
+
+class ScenarioSpec(ContractModel):
+    """One episode's conditions; every field falls back to the plant's default scenario."""
+
+    duration: Positive | None = None
+    control_start: NonNegative | None = None
+    x0: StateVector | None = None
+    u0: InputVector | None = None
+    reference: OutputVector | None = None
+    disturbance: DisturbanceSpec | None = None
+    noise_std: NonNegativeOutputs | None = None
+    seed: Seed | None = None
+    name: Name | None = Field(
+        default=None, description="informational (the default scenario's name); ignored"
+    )
+
+
+class ProbeFields(ContractModel):
+    """The Jacobian experiment's settings (defaults: the plant's probe)."""
+
+    u0: InputVector | None = None
+    delta_u: InputVector | None = None
+    settle_time: NonNegative | None = None
+    spacing: FiniteFloat | None = None
+    method: Literal["one-step", "least-squares"] | None = None
+    repeats: Annotated[int, Field(strict=True, ge=1, le=MAX_REPEATS)] | None = None
+    noise_std: NonNegativeOutputs | None = None
+    seed: Seed | None = None
+
+
+class ProbeRequest(ProbeFields):
+    """``POST /api/probes``."""
+
+    model_config = _examples(PROBE_EXAMPLES)
+
+    plant: PlantSpec
+
+
+class SimulationRequest(ContractModel):
+    """``POST /api/simulations``."""
+
+    model_config = _examples(SIMULATION_EXAMPLES)
+
+    plant: PlantSpec
+    scenario: ScenarioSpec | None = None
+    controller: ControllerSpec | None = None
+
+
+class Weights(ContractModel):
+    """Diagonal weights of eqs. 23-25; a vector is the diagonal."""
+
+    W_P: Weight | None = None
+    W_I: Weight | None = None
+    W_D: Weight | None = None
+
+
+class InitialGains(ContractModel):
+    Kp: SignalMatrix | None = None
+    Ki: SignalMatrix | None = None
+    Kd: SignalMatrix | None = None
+
+
+class SessionRequest(ContractModel):
+    """``POST /api/sessions``: a learning session."""
+
+    model_config = _examples(SESSION_EXAMPLES)
+
+    plant: PlantSpec
+    scenario: ScenarioSpec | None = None
+    weights: Weights | None = None
+    eta: Positive | None = None
+    jacobian: JacobianSpec | None = None
+    probe: ProbeFields | None = Field(
+        default=None, description="the probe experiment used when jacobian is 'probe'"
+    )
+    max_episodes: Annotated[int, Field(strict=True, ge=1, le=MAX_EPISODES)] | None = None
+    tolerance: Positive | None = None
+    patience: Annotated[int, Field(strict=True, ge=1, le=MAX_PATIENCE)] | None = None
+    initial_gains: InitialGains | None = None
+    baseline: ControllerSpec | None = None
+
+
+class ConvergenceRequest(ContractModel):
+    """``POST /api/convergence``: eq. 21 for a Jacobian estimate and a learning rate."""
+
+    model_config = _examples(CONVERGENCE_EXAMPLES)
+
+    plant: PlantSpec
+    jacobian: JacobianSpec | None = None
+    probe: ProbeFields | None = None
+    eta: Positive | None = None
+    scenario: ScenarioSpec | None = None
+
+
+class DescribeRequest(ContractModel):
+    """``POST /api/plants/describe``."""
+
+    model_config = _examples(DESCRIBE_EXAMPLES)
+
+    plant: PlantSpec
+
+
+class AccessRequest(ContractModel):
+    """``POST /api/access``."""
+
+    code: Annotated[str, Field(max_length=500)]
+    role: Literal["student", "instructor"] = "student"
+
+
+class NameRequest(ContractModel):
+    """``PUT /api/me``: the display name (null clears it)."""
+
+    name: Annotated[str, Field(max_length=60)] | None
+
+
+#: ``pidlab run`` spec kinds and the body each is.
+RUN_KINDS: dict[str, type[ContractModel]] = {
+    "probe": ProbeRequest, "simulation": SimulationRequest, "session": SessionRequest,
+}
+
+__all__ = [
+    "AccessRequest", "ConvergenceRequest", "DescribeRequest", "InitialGains", "NameRequest",
+    "PlantRef", "PlantSpec", "ProbeFields", "ProbeRequest", "RUN_KINDS", "ScenarioSpec",
+    "SessionRequest", "SimulationRequest", "StateSpaceSpec", "Weights",
+]

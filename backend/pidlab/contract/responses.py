@@ -1,0 +1,201 @@
+"""Every response document of the API, for the OpenAPI page and response checks.
+
+The documents themselves are built by the core and the service as plain dicts; these
+models describe them (``extra="allow"``: the documented fields are the minimum).
+"""
+
+from __future__ import annotations
+
+from typing import Any, Literal
+
+from pydantic import BaseModel, ConfigDict, Field
+
+from pidlab.core.status import SessionStatus
+
+Matrix = list[list[float]]
+
+
+class ResponseModel(BaseModel):
+    """A response document: the documented fields are the minimum (``extra="allow"``)."""
+
+    model_config = ConfigDict(extra="allow")
+
+
+_Response = ResponseModel
+
+
+class Health(_Response):
+    status: Literal["ok"]
+    version: str
+    running: int
+    queued: int
+
+
+class Signal(_Response):
+    name: str
+    unit: str
+
+
+class Choice(_Response):
+    value: str
+    label: str
+
+
+class Parameter(_Response):
+    """One parameter a catalog plant takes in ``{"id", "params"}``, for the page's form."""
+
+    name: str
+    label: str
+    type: Literal["choice"]
+    choices: list[Choice]
+    default: str
+
+
+class PlantSummary(_Response):
+    id: str
+    name: str
+    inputs: list[Signal]
+    outputs: list[Signal]
+    n_states: int
+    dt: float
+    linear: bool
+    parameters: list[Parameter]
+
+
+class LinearModel(_Response):
+    A: Matrix
+    B: Matrix
+    C: Matrix
+    D: Matrix
+
+
+class PlantDocument(PlantSummary):
+    default_scenario: dict[str, Any]
+    model: LinearModel | None = None
+    jacobian: Matrix
+
+
+class Trace(_Response):
+    t: list[float]
+    u: Matrix
+    y: Matrix
+
+
+class ProbeResult(_Response):
+    jacobian: Matrix
+    y0: list[float]
+    y_after: Matrix
+    true_jacobian: Matrix | None
+    relative_error: float | None
+    trace: Trace
+    id: str | None = Field(default=None, description="present when saved with ?save=true")
+
+
+class Metrics(_Response):
+    iae: list[float]
+    ise: list[float]
+    itae: list[float]
+    settling_time: list[float | None]
+    max_abs_u: list[float]
+    control_energy: list[float]
+
+
+class SimulationResult(_Response):
+    t: list[float]
+    y: Matrix
+    u: Matrix
+    metrics: Metrics
+    controller: dict[str, Any]
+    status: Literal["ok", "diverged"]
+    reason: str | None
+    id: str | None = Field(default=None, description="present when saved with ?save=true")
+
+
+class SavedItem(_Response):
+    id: str
+    plant: str
+    plant_name: str
+    created_at: str
+    owner: str
+    mine: bool
+
+
+class Convergence(_Response):
+    spectral_radius: float
+    eta_max: float
+    eta: float
+    verdict: str
+    eigenvalues: list[list[float]]
+
+
+class Gains(_Response):
+    Kp: Matrix
+    Ki: Matrix
+    Kd: Matrix
+
+
+class Episode(_Response):
+    index: int
+    cost: float
+    gains: Gains
+
+
+class ComparedMetrics(Metrics):
+    cost: float | None = None
+    stable: bool | None = None
+
+
+class Comparison(_Response):
+    pid: ComparedMetrics
+    baseline: ComparedMetrics
+
+
+class SessionCreated(_Response):
+    id: str
+    status: SessionStatus
+
+
+class SessionDocument(_Response):
+    id: str
+    status: SessionStatus
+    reason: str | None
+    episodes: list[Episode]
+    gains: Gains
+    convergence: Convergence
+    comparison: Comparison | None
+    plant: Any
+    request: dict[str, Any]
+    jacobian: Matrix
+    best_episode: int | None
+    created_at: str
+    updated_at: str
+    mine: bool
+    owner: str
+
+
+class SessionListItem(_Response):
+    id: str
+    status: SessionStatus
+    reason: str | None
+    plant: str
+    plant_name: str
+    created_at: str
+    updated_at: str
+    n_episodes: int
+    best_cost: float | None
+    owner: str
+    mine: bool
+
+
+class Me(_Response):
+    label: str
+    name: str | None
+    access_required: bool
+    authorized: bool
+    instructor: bool
+
+
+class Problem(_Response):
+    """A refusal that is not about one field: 401, 403, 404, 409, 413, 429."""
+
+    detail: str
