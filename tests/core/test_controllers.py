@@ -7,7 +7,7 @@ import pytest
 from numpy.testing import assert_allclose
 from scipy.linalg import solve_continuous_are
 
-from pidlab.core import jobs
+from pidlab.core import controllers, jobs
 from pidlab.core.controllers import Gains, lqr_gain, make_controller
 from pidlab.core.errors import PidlabError
 from pidlab.core.plants import catalog
@@ -163,3 +163,27 @@ def test_anti_windup_reduces_overshoot():
         return float(np.asarray(jobs.run_simulation(body)["y"]).max() - 1.0)
 
     assert overshoot(True) < overshoot(False)
+
+
+@pytest.mark.parametrize("kind", sorted(controllers.TYPES))
+def test_every_controller_type_round_trips_through_its_document(plant, kind):
+    first = make_controller(plant, {"type": kind})
+    again = make_controller(plant, first.to_dict())
+    assert again.to_dict() == first.to_dict()
+    assert again.type == kind
+    assert_allclose(again.K, first.K, rtol=0, atol=0)
+
+
+@pytest.mark.parametrize("scale", [9e307, 1.7e308])
+@pytest.mark.parametrize("where", ["controller", "baseline"])
+def test_lqr_weights_near_the_float_limit_are_a_located_refusal(scale, where):
+    # The definiteness check used to overflow (Q + Qᵀ = inf) into a LinAlgError, a 500.
+    q = (scale * np.eye(4)).tolist()
+    body = {"plant": "catamaran", where: {"type": "lqr", "Q": q, "R": np.eye(2).tolist()}}
+    call = jobs.run_simulation if where == "controller" else jobs.prepare_session
+    if where == "baseline":
+        body["jacobian"] = [[1.0, 0.0], [0.0, 1.0]]
+    with pytest.raises(PidlabError) as info:
+        call(body)
+    assert info.value.loc == (where, "Q")
+    assert "0x" not in info.value.msg and "<" not in info.value.msg
