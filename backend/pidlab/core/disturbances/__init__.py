@@ -17,7 +17,7 @@ from pidlab.core.disturbances.base import Disturbance, DisturbanceSpec
 from pidlab.core.errors import PidlabError
 
 #: The registry: module names in this package.
-MODULES = ("none", "wave", "step")
+MODULES = ("none", "wave", "step", "irregular_sea")
 
 TYPES: dict[str, ModuleType] = {
     m.TYPE: m for m in (importlib.import_module(f"{__name__}.{name}") for name in MODULES)
