@@ -70,6 +70,7 @@ def refused(response: httpx.Response, status: int = 422) -> list[dict[str, Any]]
         for err in detail:
             assert set(err) == {"loc", "msg", "type"}
             assert isinstance(err["msg"], str) and err["msg"]
+            assert " at 0x" not in err["msg"] and "<function" not in err["msg"]  # no internals
     return detail if isinstance(detail, list) else [detail]
 
 
@@ -156,6 +157,17 @@ def test_non_finite_numbers_are_refused(api: httpx.Client, path: str, template: 
     ("/api/simulations", {"plant": "catamaran", "scenario": {"seed": True}},
      ["body", "scenario", "seed"]),
     ("/api/convergence", {"plant": "catamaran", "jacobian": "guess"}, ["body", "jacobian"]),
+    ("/api/sessions", {"plant": "catamaran", "jacobian": "exact"}, ["body", "jacobian"]),
+    ("/api/sessions", {"plant": "catamaran", "jacobian": [[1, 2], [3, "x"]]},
+     ["body", "jacobian", 1, 1]),
+    ("/api/simulations", {"plant": "catamaran", "controller": {
+        "type": "lqr", "Q": [[9e307 if i == j else 0 for j in range(4)] for i in range(4)]}},
+     ["body", "controller", "Q"]),
+    ("/api/sessions", {"plant": "catamaran", "jacobian": [[1, 0], [0, 1]], "baseline": {
+        "type": "lqr", "Q": [[9e307] * 4] * 4, "R": [[1, 0], [0, 1]]}}, ["body", "baseline", "Q"]),
+    ("/api/simulations", {"plant": "catamaran", "scenario": {"disturbance": {
+        "type": "irregular-sea", "peak_period": [8, -1]}}},
+     ["body", "scenario", "disturbance", "peak_period", 1]),
     ("/api/access", {"code": 1234}, ["body", "code"]),
     ("/api/me", {"name": "x" * 61}, ["body", "name"]),
 ])

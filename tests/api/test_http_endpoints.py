@@ -83,6 +83,18 @@ def test_plant_list(client: httpx.Client) -> None:
     assert [s["unit"] for s in cat["inputs"]] == ["deg", "deg"]
     assert [s["unit"] for s in cat["outputs"]] == ["m", "deg"]
     assert by_id["quadruple-tank"]["linear"] is False
+    # Parameters as a schema the page renders without knowing any plant id.
+    assert cat["parameters"] == []
+    assert by_id["quadruple-tank"]["parameters"] == [{
+        "name": "operating_point", "label": "Operating point", "type": "choice",
+        "choices": [{"value": "P-", "label": "P− (minimum phase)"},
+                    {"value": "P+", "label": "P+ (non-minimum phase)"}],
+        "default": "P-"}]
+    for param in by_id["quadruple-tank"]["parameters"]:  # every choice is accepted
+        for choice in param["choices"]:
+            doc = strict_json(client.get("/api/plants/quadruple-tank",
+                                         params={param["name"]: choice["value"]}))
+            assert doc["params"][param["name"]] == choice["value"]
 
 
 def test_catamaran_document_matches_the_paper(client: httpx.Client) -> None:
