@@ -66,6 +66,10 @@ def located(loc: Loc, msg: str) -> str:
 
 
 def _wording(kind: str, msg: str, ctx: Mapping[str, Any]) -> str:
+    if kind == "greater_than" and ctx.get("gt") == 0:
+        return "must be positive"
+    if kind == "greater_than_equal" and ctx.get("ge") == 0:
+        return "must not be negative"
     template = FRIENDLY.get(kind)
     if template is None:
         return msg
