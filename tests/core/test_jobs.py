@@ -168,3 +168,13 @@ def test_plants_are_cached_and_immutable_per_params():
     a = catalog.get_plant("quadruple-tank", {"operating_point": "P+"})
     assert a is catalog.get_plant("quadruple-tank", {"operating_point": "P+"})
     assert a is not catalog.get_plant("quadruple-tank", {"operating_point": "P-"})
+
+
+def test_warmup_runs_one_short_session_per_catalog_plant():
+    # It iterates the catalog (no plant id written in it): every plant must be warmable.
+    for plant_id in catalog.plant_ids():
+        dt = catalog.get_plant(plant_id).dt
+        run = jobs.prepare_session({"plant": plant_id, "max_episodes": 1,
+                                    "scenario": {"duration": 30 * dt, "control_start": 0.0}})
+        assert len(list(run)) == 1
+    jobs.warmup()

@@ -65,7 +65,7 @@ DESCRIBE_EXAMPLES: Any = [
 
 
 def _examples(examples: Any) -> ConfigDict:
-    return ConfigDict(extra="forbid", allow_inf_nan=False, json_schema_extra={"examples": examples})
+    return ConfigDict(json_schema_extra={"examples": examples})  # merged with ContractModel's
 
 
 if TYPE_CHECKING:

@@ -20,9 +20,10 @@ UNION_TAGS: set[str] = set()
 
 
 class ContractModel(BaseModel):
-    """A request object: unknown fields and non-finite numbers are refused."""
+    """A request object: unknown fields and non-finite numbers are refused; once
+    validated it is a value (frozen), which is what the core receives."""
 
-    model_config = ConfigDict(extra="forbid", allow_inf_nan=False)
+    model_config = ConfigDict(extra="forbid", allow_inf_nan=False, frozen=True)
 
 
 def tagged_union(members: Mapping[str, Any], kind: Callable[[Any], str | None], *,
