@@ -284,3 +284,18 @@ def test_derivative_on_the_measurement_keeps_the_loop_and_removes_the_kick():
         x, y_prev = PHI @ x + GAMMA @ u, y
         xi = b.A @ xi + b.B_r @ r
     assert_allclose(b.C_y @ xi, CAT_C @ x, atol=1e-12)
+
+
+def test_session_analysis_names_each_gain_set_and_the_baseline():
+    from pidlab.core.controllers import Gains
+
+    plant = get_plant("catamaran")
+    eq40 = Gains(KP_EQ40, np.zeros((2, 2)), KD_EQ40)
+    wild = Gains(KP_EQ40, np.zeros((2, 2)), 1.3 * KD_EQ40)
+    doc = analysis.session_analysis(plant, np.zeros(2), {"best": eq40, "final": wild},
+                                    make_controller(plant, None))
+    assert doc["best"]["stable"] is True and doc["final"]["stable"] is False
+    assert doc["final"]["margins_note"] == "unstable loop: margins undefined"
+    assert doc["baseline"]["spectral_radius"] == pytest.approx(
+        max(abs(np.linalg.eigvals(PHI - GAMMA @ K_EQ36))))
+    dumps(doc)

@@ -13,6 +13,7 @@ from __future__ import annotations
 
 import math
 import warnings
+from dataclasses import replace
 from typing import Any
 
 import control
@@ -105,14 +106,14 @@ def law_for(plant: Plant, sp: SampledPlant, spec: dict[str, Any] | None,
         ctrl = make_controller(plant, engine_spec)
         if ctrl.type == "pid":
             law = pid_law(sp, ctrl.gains.Kp, ctrl.gains.Ki, ctrl.gains.Kd)
-            law = _with(law, design={"Kp": _mat(ctrl.gains.Kp), "Ki": _mat(ctrl.gains.Ki),
+            law = replace(law, design={"Kp": _mat(ctrl.gains.Kp), "Ki": _mat(ctrl.gains.Ki),
                                      "Kd": _mat(ctrl.gains.Kd)})
         elif ctrl.type == "lqr":
             law = state_feedback_law(sp, ctrl.K, "lqr", {"K": _mat(ctrl.K)})
         else:
             law = zero_law(sp)
     if notes:
-        law = _with(law, notes=law.notes + tuple(notes))
+        law = replace(law, notes=law.notes + tuple(notes))
     return law
 
 
@@ -123,7 +124,10 @@ def stability_summary(plant: Plant, u0: np.ndarray, ctrl: Any) -> dict[str, Any]
     operating point (where a nonlinear plant is linearised).
     """
     sp = sampled_plant(plant, u0)
-    doc = analyse(plant, sp, engine_law(sp, ctrl), steps=False)
+    return _summary(analyse(plant, sp, engine_law(sp, ctrl), steps=False))
+
+
+def _summary(doc: dict[str, Any]) -> dict[str, Any]:
     margin = doc["margins"]
     return {
         "stable": doc["stable"],
@@ -145,12 +149,6 @@ def _gain(plant: Plant, spec: dict[str, Any]) -> np.ndarray:
         raise ParameterError("design applies to a gain designed from Q and R; a given K is "
                              "used as it is", ("design",))
     return make_controller(plant, {"type": "lqr", "K": spec["K"]}).K
-
-
-def _with(law: LinearLaw, **changes: Any) -> LinearLaw:
-    fields = {name: getattr(law, name) for name in law.__dataclass_fields__}
-    fields.update(changes)
-    return LinearLaw(**fields)
 
 
 # -- eigenvalues ---------------------------------------------------------------------------------
@@ -466,3 +464,23 @@ def analyse_request(body: dict[str, Any]) -> dict[str, Any]:
     except PidlabError as err:
         raise err.at("controller") from None
     return analyse(plant, sp, law)
+
+
+def session_analysis(plant: Plant, u0: np.ndarray, gains: dict[str, Any],
+                     baseline: Any) -> dict[str, Any]:
+    """The closed-loop verdicts a finished session carries: one per named PID gain set
+    (e.g. ``{"best": Gains, "final": Gains}``) and one for the baseline controller.
+
+    Each is :func:`stability_summary`; a baseline the engine runs as its own form (PID, LQR)
+    is read with :func:`~pidlab.core.loop.engine_law`.
+    """
+    sp = sampled_plant(plant, u0)
+    out: dict[str, Any] = {}
+    for name, g in gains.items():
+        law = replace(pid_law(sp, g.Kp, g.Ki, g.Kd),
+                      design={"Kp": _mat(g.Kp), "Ki": _mat(g.Ki), "Kd": _mat(g.Kd)})
+        out[name] = _summary(analyse(plant, sp, law, steps=False))
+    out["baseline"] = _summary(analyse(plant, sp, engine_law(sp, baseline), steps=False))
+    out["meaning"] = ("stable: every eigenvalue z of the sampled closed loop has |z| < 1 − "
+                      f"{TOLERANCE:g}; the episode guard is reported separately as blew up")
+    return out
