@@ -296,6 +296,30 @@ def test_session_analysis_names_each_gain_set_and_the_baseline():
                                     make_controller(plant, None))
     assert doc["best"]["stable"] is True and doc["final"]["stable"] is False
     assert doc["final"]["margins_note"] == "unstable loop: margins undefined"
+    assert "POST /api/analysis" in doc["best"]["margins_note"]
     assert doc["baseline"]["spectral_radius"] == pytest.approx(
         max(abs(np.linalg.eigvals(PHI - GAMMA @ K_EQ36))))
     dumps(doc)
+
+
+def test_a_sessions_comparison_calls_stable_what_the_closed_loop_is():
+    """An unstable PID that does not blow up within a short episode is not stable (issue 9)."""
+    from pidlab.core import jobs
+
+    kd = (1.05 * KD_EQ40).tolist()
+    run = jobs.prepare_session({
+        "plant": "catamaran", "max_episodes": 1, "eta": 1e-12,
+        "initial_gains": {"Kp": KP_EQ40.tolist(), "Kd": kd},
+        "scenario": {"duration": 1.0, "control_start": 0.0,
+                     "disturbance": {"type": "step", "time": 0.0, "amplitude": [0.01, 0.0]}}})
+    for _ in run:
+        pass
+    comparison = run.outcome()["comparison"]
+    pid = comparison["pid"]
+    expected = analysis.analyse_request({"plant": "catamaran", "controller": {
+        "type": "pid", "Kp": KP_EQ40.tolist(), "Kd": kd}})["spectral_radius"]
+    assert pid["blew_up"] is False and pid["stable"] is False
+    assert pid["spectral_radius"] == pytest.approx(expected, rel=1e-6)
+    assert comparison["baseline"]["stable"] is True and comparison["baseline"]["blew_up"] is False
+    assert set(comparison["analysis"]) >= {"best", "final", "baseline", "meaning"}
+    dumps(comparison)

@@ -142,12 +142,19 @@ class Episode(_Response):
 
 class ComparedMetrics(Metrics):
     cost: float | None = None
-    stable: bool | None = None
+    stable: bool | None = Field(default=None, description=(
+        "the closed loop is stable: every eigenvalue z of the sampled loop has |z| < 1 − 1e-6"))
+    spectral_radius: float | None = None
+    blew_up: bool | None = Field(default=None, description="the episode guard cut the run")
+    blew_up_reason: str | None = None
 
 
 class Comparison(_Response):
     pid: ComparedMetrics
     baseline: ComparedMetrics
+    analysis: dict[str, Any] | None = Field(default=None, description=(
+        "closed-loop eigenvalues, spectral radius and stable of the best and final gains and "
+        "of the baseline (core.analysis)"))
 
 
 class SessionCreated(_Response):

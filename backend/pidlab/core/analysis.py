@@ -127,6 +127,13 @@ def stability_summary(plant: Plant, u0: np.ndarray, ctrl: Any) -> dict[str, Any]
     return _summary(analyse(plant, sp, engine_law(sp, ctrl), steps=False))
 
 
+def _quick(plant: Plant, sp: SampledPlant, law: LinearLaw) -> dict[str, Any]:
+    summary = _summary(analyse(plant, sp, law, steps=False, with_margins=False))
+    for key in ("disk_margin_input", "disk_margin_output"):
+        summary.pop(key)
+    return summary
+
+
 def _summary(doc: dict[str, Any]) -> dict[str, Any]:
     margin = doc["margins"]
     return {
@@ -375,8 +382,13 @@ def margins(sp: SampledPlant, law: LinearLaw, stable: bool) -> tuple[dict[str, A
 
 
 # -- the analysis --------------------------------------------------------------------------------
-def analyse(plant: Plant, sp: SampledPlant, law: LinearLaw, steps: bool = True) -> dict[str, Any]:
-    """The closed-loop analysis document of ``law`` on the sampled plant (JSON-ready, finite)."""
+def analyse(plant: Plant, sp: SampledPlant, law: LinearLaw, steps: bool = True,
+            with_margins: bool = True) -> dict[str, Any]:
+    """The closed-loop analysis document of ``law`` on the sampled plant (JSON-ready, finite).
+
+    ``steps`` / ``with_margins`` False leave out the step responses / the disk margins and
+    S, T (the costly parts), e.g. for a session document; the result then says so.
+    """
     loop = close_loop(sp, law)
     if not np.isfinite(loop.A).all():
         raise ParameterError("the closed-loop matrix overflows: the gains or the model are too "
@@ -398,7 +410,12 @@ def analyse(plant: Plant, sp: SampledPlant, law: LinearLaw, steps: bool = True) 
                    f"{TOLERANCE:g}; deviations grow by about ×e every "
                    f"{(1 / growth if growth > 0 else math.inf):.3g} {unit}")
     try:
-        margin, sens = margins(sp, law, stable)
+        if with_margins:
+            margin, sens = margins(sp, law, stable)
+        else:
+            margin, sens = {"input": None, "output": None, "note": (
+                UNSTABLE_MARGINS if not stable else
+                "not computed here: POST /api/analysis with this controller gives them")}, None
     except (np.linalg.LinAlgError, ValueError, ArithmeticError) as exc:
         why = f"margins could not be computed for this loop: {exc}"
         margin, sens = {"input": None, "output": None, "note": why}, None
@@ -471,16 +488,18 @@ def session_analysis(plant: Plant, u0: np.ndarray, gains: dict[str, Any],
     """The closed-loop verdicts a finished session carries: one per named PID gain set
     (e.g. ``{"best": Gains, "final": Gains}``) and one for the baseline controller.
 
-    Each is :func:`stability_summary`; a baseline the engine runs as its own form (PID, LQR)
-    is read with :func:`~pidlab.core.loop.engine_law`.
+    Each is the closed loop's eigenvalues, spectral radius and ``stable`` (a few
+    milliseconds: no margins or step responses, which ``POST /api/analysis`` gives); a
+    baseline the engine runs as its own form (PID, LQR) is read with
+    :func:`~pidlab.core.loop.engine_law`.
     """
     sp = sampled_plant(plant, u0)
     out: dict[str, Any] = {}
     for name, g in gains.items():
         law = replace(pid_law(sp, g.Kp, g.Ki, g.Kd),
                       design={"Kp": _mat(g.Kp), "Ki": _mat(g.Ki), "Kd": _mat(g.Kd)})
-        out[name] = _summary(analyse(plant, sp, law, steps=False))
-    out["baseline"] = _summary(analyse(plant, sp, engine_law(sp, baseline), steps=False))
+        out[name] = _quick(plant, sp, law)
+    out["baseline"] = _quick(plant, sp, engine_law(sp, baseline))
     out["meaning"] = ("stable: every eigenvalue z of the sampled closed loop has |z| < 1 − "
                       f"{TOLERANCE:g}; the episode guard is reported separately as blew up")
     return out

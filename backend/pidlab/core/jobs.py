@@ -24,7 +24,7 @@ from pidlab.contract.requests import (
     SimulationRequest,
     Weights,
 )
-from pidlab.core import learning
+from pidlab.core import analysis, learning
 from pidlab.core.controllers import Controller, checked_controller
 from pidlab.core.controllers.pid import Pid
 from pidlab.core.errors import ParameterError, PidlabError
@@ -252,13 +252,23 @@ class SessionRun:
     def _compare(self) -> dict[str, Any]:
         best = self.learner.best_gains()
         pid = Pid.of(self.plant, best)
+        loops = analysis.session_analysis(self.plant, self.scenario.u0,
+                                          {"best": best, "final": self.learner.gains},
+                                          self.baseline)
         out: dict[str, Any] = {}
-        for name, ctrl in (("pid", pid), ("baseline", self.baseline)):
+        for name, ctrl, loop in (("pid", pid, loops["best"]),
+                                 ("baseline", self.baseline, loops["baseline"])):
             traj = simulate(self.plant, self.scenario, ctrl, self.law)
             out[name] = _trajectory_metrics(self.plant, traj)
             out[name]["cost"] = traj.cost if np.isfinite(traj.cost) else None
-            out[name]["stable"] = not traj.diverged
+            # stable: the closed loop's eigenvalues (core.analysis); the episode guard is
+            # reported apart, as blew up with its reason
+            out[name]["stable"] = loop["stable"]
+            out[name]["spectral_radius"] = loop["spectral_radius"]
+            out[name]["blew_up"] = traj.diverged
+            out[name]["blew_up_reason"] = traj.reason or None
         out["baseline_controller"] = self.baseline.to_dict()
+        out["analysis"] = loops
         return out
 
 
