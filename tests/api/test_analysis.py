@@ -110,3 +110,19 @@ def test_measured_boundary_beside_eq21(client: httpx.Client) -> None:
 def test_measured_boundary_refuses_a_bad_session_body(client: httpx.Client) -> None:
     res = client.post("/api/convergence/boundary", json={"plant": "catamaran", "eta": -1})
     assert res.status_code == 422 and res.json()["detail"][0]["loc"] == ["body", "eta"]
+
+
+def test_a_session_can_carry_its_measured_boundary(client: httpx.Client) -> None:
+    from .support import wait_until_done
+
+    created = client.post("/api/sessions", json={"plant": "catamaran", "eta": 5.0,
+                                                 "measure_boundary": True})
+    assert created.status_code == 201, created.text
+    doc = wait_until_done(client, created.json()["id"])
+    assert doc["status"] == "diverged"  # issue 9: η = 5 diverges in episode 40
+    measured = doc["convergence"]["measured"]
+    assert measured["inside"] is False and measured["trials"][0]["episode"] == 40
+    assert 1.0 <= measured["eta_boundary"] < 5.0
+    assert doc["request"]["measure_boundary"] is True
+    pid = doc["comparison"]["pid"]
+    assert isinstance(pid["stable"], bool) and pid["blew_up"] is False  # the best gains, frozen

@@ -170,6 +170,9 @@ class SessionRequest(ContractModel):
     patience: Annotated[int, Field(strict=True, ge=1, le=MAX_PATIENCE)] | None = None
     initial_gains: InitialGains | None = None
     baseline: ControllerSpec | None = None
+    measure_boundary: bool | None = Field(
+        default=None, description="when true, the finished session's convergence also carries "
+        "the measured η boundary (core.boundary: about ten more runs of this session)")
 
 
 class ConvergenceRequest(ContractModel):

@@ -126,6 +126,10 @@ class Convergence(_Response):
     eta: float
     verdict: str
     eigenvalues: list[list[float]]
+    label: str | None = Field(default=None, description="what eq. 21 does and does not promise")
+    measured: dict[str, Any] | None = Field(default=None, description=(
+        "the measured η boundary (a session with measure_boundary, or "
+        "POST /api/convergence/boundary)"))
 
 
 class Gains(_Response):

@@ -24,7 +24,7 @@ from pidlab.contract.requests import (
     SimulationRequest,
     Weights,
 )
-from pidlab.core import analysis, learning
+from pidlab.core import analysis, boundary, learning
 from pidlab.core.controllers import Controller, checked_controller
 from pidlab.core.controllers.pid import Pid
 from pidlab.core.errors import ParameterError, PidlabError
@@ -39,6 +39,8 @@ from pidlab.core.simulate import LearningLaw, Trajectory, simulate
 from pidlab.core.status import SessionStatus
 
 Body = dict[str, Any]
+#: A session's measured η boundary (``measure_boundary``) stops refining after this long.
+BOUNDARY_TIME_LIMIT = 20.0
 
 
 def _plant(spec: PlantSpec) -> Plant:
@@ -196,6 +198,9 @@ class SessionRun:
         }
         if self.probe is not None:
             self.request["probe"] = req.probe.model_dump(exclude_none=True) if req.probe else {}
+        self.measure_boundary = bool(req.measure_boundary)
+        if self.measure_boundary:
+            self.request["measure_boundary"] = True
         self._failure: str | None = None
         self._outcome: dict[str, Any] | None = None
         self._lock = threading.Lock()
@@ -234,7 +239,8 @@ class SessionRun:
             "gains": self.best_gains(),
             "best_episode": best or None,
             "best_cost": self.learner.best_cost if best else None,
-            "convergence": self.convergence,
+            "convergence": (self.convergence if not (self._outcome or {}).get("measured")
+                            else {**self.convergence, "measured": self._outcome["measured"]}),
             "comparison": self._outcome["comparison"] if self._outcome else None,
             "jacobian": self.jacobian.tolist(),
             "probe": self.probe,
@@ -246,7 +252,10 @@ class SessionRun:
         """The final summary, with the comparison of the best PID against the baseline."""
         with self._lock:
             if self._outcome is None:
-                self._outcome = {"comparison": self._compare()}
+                outcome: dict[str, Any] = {"comparison": self._compare()}
+                if self.measure_boundary and not self._failure:
+                    outcome["measured"] = boundary.measure(self, time_limit=BOUNDARY_TIME_LIMIT)
+                self._outcome = outcome
         return self.summary()
 
     def _compare(self) -> dict[str, Any]:

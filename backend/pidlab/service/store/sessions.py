@@ -13,8 +13,9 @@ from pidlab.encoding import dumps, loads
 if TYPE_CHECKING:
     from pidlab.service.store.db import Database
 
-#: The session-summary fields that change while a session runs; the rest is its setup.
-PROGRESS_KEYS = frozenset({"gains", "best_episode", "best_cost", "comparison"})
+#: The session-summary fields that change while a session runs (convergence: at its end,
+#: when it measures its η boundary); the rest is its setup.
+PROGRESS_KEYS = frozenset({"gains", "best_episode", "best_cost", "comparison", "convergence"})
 
 #: Frames read from the database per page when replaying a stream.
 FRAME_PAGE = 64
