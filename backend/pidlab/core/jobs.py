@@ -235,12 +235,13 @@ class SessionRun:
     def summary(self) -> dict[str, Any]:
         """Session-document fields beside id/status/reason/episodes, so far."""
         best = self.learner.best_episode
+        measured = (self._outcome or {}).get("measured")
         return {
             "gains": self.best_gains(),
             "best_episode": best or None,
             "best_cost": self.learner.best_cost if best else None,
-            "convergence": (self.convergence if not (self._outcome or {}).get("measured")
-                            else {**self.convergence, "measured": self._outcome["measured"]}),
+            "convergence": (self.convergence if measured is None
+                            else {**self.convergence, "measured": measured}),
             "comparison": self._outcome["comparison"] if self._outcome else None,
             "jacobian": self.jacobian.tolist(),
             "probe": self.probe,
