@@ -11,6 +11,7 @@ command -v chromium >/dev/null 2>&1 || need+=(chromium)
 command -v podman >/dev/null 2>&1 || need+=(podman)
 command -v runc >/dev/null 2>&1 || need+=(runc)
 command -v debootstrap >/dev/null 2>&1 || need+=(debootstrap)
+command -v npm >/dev/null 2>&1 || need+=(nodejs npm)  # eslint and node --test for frontend/
 if [ ${#need[@]} -gt 0 ]; then
   echo "==> installing system packages: ${need[*]}"
   SUDO=""; [ "$(id -u)" -ne 0 ] && SUDO="sudo"
@@ -25,6 +26,10 @@ echo "==> ruff"
 "$VENV/bin/ruff" check backend tests bench
 echo "==> mypy"
 "$VENV/bin/mypy"
+echo "==> eslint, node --test (frontend/)"
+[ -d node_modules ] || npm ci --no-audit --no-fund
+npx --no-install eslint frontend tests/js eslint.config.js
+node --test tests/js/
 echo "==> pytest"
 mkdir -p artifacts
 exec "$VENV/bin/python" -m pytest "$@"

@@ -4,12 +4,15 @@ import { api } from "./api.js";
 import { $, $$ } from "./dom.js";
 import { retheme, livePlots } from "./plots.js";
 import { store } from "./store.js";
+import { showNumbersAsRead } from "./fields.js";
 import { ensureAccess, initIdentity } from "./views/access.js";
-import { initPlant, loadPlant, selectSpec } from "./views/plant.js";
+import { initPlant, loadPlant, selectSpec, currentSpec } from "./views/plant.js";
 import { initScenario, fillScenario } from "./views/scenario.js";
 import { initProbe, setJacobian } from "./views/probe.js";
 import { initLearning, fillLearning } from "./views/learning.js";
-import { initSession, startLearning, stopLearning, openDocument, reset, drawTimes, streamOpen } from "./views/session.js";
+import {
+  initSession, startLearning, stopLearning, openDocument, reset, drawTimes, streamOpen, rememberedSession, rememberSession,
+} from "./views/session.js";
 import { initHistory, refreshHistory } from "./views/history.js";
 import { initInstructor, showInstructor } from "./views/instructor.js";
 
@@ -95,11 +98,16 @@ function banner(msg) {
 /* ------------------------------------------------------------------ reopen */
 
 /** Reopen a saved session in the Lab: its plant, its setup, its curves and result. */
-async function openSession(id) {
+async function openSession(id, { quiet = false } = {}) {
   let doc;
   try {
     doc = await api.session(id);
   } catch (err) {
+    if (quiet) {
+      // The remembered session is gone (deleted, another server): start empty.
+      if (err.status === 404 || err.status === 403) rememberSession(null);
+      return;
+    }
     banner(`Could not open the session: ${err.message}`);
     return;
   }
@@ -121,7 +129,8 @@ async function main() {
   performance.mark("pidlab:start");
   initTheme();
   initTabs();
-  if (!window.Plotly) banner("Plotly did not load from /vendor/plotly.min.js; plots are unavailable.");
+  showNumbersAsRead();
+  if (!window.Plotly) banner("Plotly did not load from /vendor/; plots are unavailable.");
   try {
     await ensureAccess();
   } catch (err) {
@@ -138,11 +147,13 @@ async function main() {
   performance.mark("pidlab:access");
   try {
     await initPlant();
-    const first = $("[data-plant-select]").value;
-    await loadPlant(first);
+    await loadPlant(currentSpec());
   } catch (err) {
     banner(`Could not load the plants: ${err.message}`);
   }
+  // A reload shows the session that was on screen (its plant, setup, curves and result).
+  const last = rememberedSession();
+  if (last) await openSession(last, { quiet: true });
   document.documentElement.dataset.ready = "true";
   performance.mark("pidlab:ready");
 }

@@ -1,4 +1,6 @@
-/** Small DOM helpers: build elements with text (never HTML strings), find hooks, format numbers. */
+/** Small DOM helpers: build elements with text (never HTML strings), find hooks; formatting re-exported. */
+
+export { fmt, fmtInput, channelLabel } from "./format.js";
 
 /**
  * Create an element. `props` keys: `class`, `text`, `dataset`, `attrs`, `on` (event map), or any
@@ -34,32 +36,6 @@ export function replace(el, ...children) {
 let _uid = 0;
 /** A page-unique id for label/for and aria-describedby wiring. */
 export const uid = (prefix = "f") => `${prefix}-${++_uid}`;
-
-/**
- * A number for people: 4 significant digits, exponent notation for very small or large values,
- * "—" for null/undefined.
- */
-export function fmt(x, digits = 4) {
-  if (x === null || x === undefined || Number.isNaN(x)) return "—";
-  if (typeof x !== "number") return String(x);
-  if (x === 0) return "0";
-  const a = Math.abs(x);
-  if (a < 1e-3 || a >= 1e6) return x.toExponential(digits - 1).replace("e+", "e");
-  return String(Number(x.toPrecision(digits)));
-}
-
-/** A number for an editable field: short but exact enough to round-trip what the user sees. */
-export function fmtInput(x) {
-  if (x === null || x === undefined) return "";
-  if (typeof x !== "number") return String(x);
-  return String(Number(x.toPrecision(6)));
-}
-
-/** "heave z [m]" from a channel `{name, unit}`. */
-export function channelLabel(ch) {
-  if (!ch) return "";
-  return ch.unit ? `${ch.name} [${ch.unit}]` : ch.name;
-}
 
 /** A date/time string from an ISO timestamp or epoch seconds. */
 export function fmtTime(value) {

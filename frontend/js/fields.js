@@ -1,6 +1,7 @@
 /** Form fields: per-channel vector inputs, reading numbers, and field errors shown next to fields. */
 
-import { $$, h, uid, fmtInput } from "./dom.js";
+import { $$, h, uid } from "./dom.js";
+import { fmtInput, parseNumber } from "./format.js";
 
 /**
  * Build a fieldset with one number input per channel.
@@ -22,12 +23,12 @@ export function vectorField(host, o) {
     const unit = o.unit ? o.unit(ch) : "";
     const input = h("input", {
       id,
-      type: "number",
-      step: o.step || "any",
+      type: "text",
+      inputMode: "decimal",
+      autocomplete: "off",
       value: o.values && o.values[i] !== undefined && o.values[i] !== null ? fmtInput(o.values[i]) : "",
       dataset: { loc: `${o.loc}.${i}` },
     });
-    if (o.min !== undefined) input.min = String(o.min);
     const label = h("label", { htmlFor: id }, `${o.prefix} ${ch.name}`, unit ? h("span", { class: "unit" }, ` [${unit}]`) : null);
     return { input, wrap: h("div", { class: "field" }, label, input) };
   });
@@ -50,7 +51,7 @@ export function vectorField(host, o) {
     /** The vector, or undefined when every entry is blank; pushes problems into `errors`. */
     read(errors) {
       const raw = inputs.map((x) => x.input);
-      if (raw.every((el) => el.value.trim() === "" && !el.validity.badInput)) return undefined;
+      if (raw.every((el) => el.value.trim() === "")) return undefined;
       const out = [];
       for (const el of raw) out.push(readNumber(el, errors, { required: true }));
       return out;
@@ -59,29 +60,33 @@ export function vectorField(host, o) {
 }
 
 /**
- * Read a number input. Blank gives `undefined` (the server then uses the plant default) unless
- * `required`. Problems are pushed into `errors` as `{el, msg}`.
+ * Read a number field (see `parseNumber`: a decimal comma is read as a decimal point). Blank gives `undefined` (the server then uses
+ * the plant default) unless `required`. Problems are pushed into `errors` as `{el, msg}`.
  */
 export function readNumber(el, errors, { required = false, integer = false } = {}) {
-  const text = el.value.trim();
-  if (el.validity && el.validity.badInput) {
-    errors.push({ el, msg: "Enter a number." });
+  const r = parseNumber(el.value, { integer });
+  if (r.error) {
+    errors.push({ el, msg: r.error });
     return undefined;
   }
-  if (text === "") {
+  if (r.value === undefined) {
     if (required) errors.push({ el, msg: "Enter a number here." });
     return undefined;
   }
-  const x = Number(text);
-  if (!Number.isFinite(x)) {
-    errors.push({ el, msg: "Enter a finite number." });
-    return undefined;
-  }
-  if (integer && !Number.isInteger(x)) {
-    errors.push({ el, msg: "Enter a whole number." });
-    return undefined;
-  }
-  return x;
+  return r.value;
+}
+
+/**
+ * When a number field with a decimal comma is left, show the number as it is read ("1,5" →
+ * "1.5"), so nobody wonders whether 15 was meant. Not while typing: "0," is half of "0,5".
+ */
+export function showNumbersAsRead(root = document) {
+  root.addEventListener("change", (ev) => {
+    const el = ev.target;
+    if (!(el instanceof HTMLInputElement) || !["decimal", "numeric"].includes(el.inputMode) || !el.value.includes(",")) return;
+    const r = parseNumber(el.value);
+    if (!r.error && r.value !== undefined) el.value = String(r.value);
+  });
 }
 
 /** Remove every field error inside `roots`. */
@@ -146,11 +151,13 @@ export function findField(loc, scopes) {
 export function showApiErrors(fieldErrors, scopes) {
   const unmatched = [];
   let first = null;
+  let firstNote = null;
   for (const { loc, msg } of fieldErrors) {
     const target = loc.length ? findField(loc, scopes) : null;
     if (target) {
-      showFieldError(target, msg);
+      const note = showFieldError(target, msg);
       first = first || target;
+      firstNote = firstNote || note;
     } else {
       unmatched.push(loc.length ? `${loc.join(" › ")}: ${msg}` : msg);
     }
@@ -158,13 +165,18 @@ export function showApiErrors(fieldErrors, scopes) {
   if (first) {
     const focusable = first.matches(CONTROL) ? first : first.querySelector(CONTROL);
     if (focusable) focusable.focus({ preventScroll: false });
+    // The message may sit below its group's first control (e.g. "all weights are zero"): show it.
+    firstNote.scrollIntoView({ block: "nearest" });
   }
   return unmatched;
 }
 
 /** Show client-side problems (`[{el, msg}]`) next to their fields; true when there were any. */
 export function showLocalErrors(errors) {
-  for (const { el, msg } of errors) showFieldError(el, msg);
-  if (errors.length) errors[0].el.focus();
+  const notes = errors.map(({ el, msg }) => showFieldError(el, msg));
+  if (errors.length) {
+    errors[0].el.focus();
+    notes[0].scrollIntoView({ block: "nearest" });
+  }
   return errors.length > 0;
 }

@@ -1,6 +1,7 @@
 /** Matrices on the page: an editable grid, a read-only table, and a parser for pasted text. */
 
-import { h, fmt, fmtInput, uid } from "./dom.js";
+import { h, uid } from "./dom.js";
+import { fmt, fmtInput, parseNumber } from "./format.js";
 
 /**
  * An editable r×c grid of inputs with row and column headers.
@@ -55,12 +56,12 @@ export function matrixEditor(host, o) {
     read(errors) {
       if (this.isEmpty()) return null;
       return cells.map((row) => row.map((cell) => {
-        const x = Number(cell.value.trim());
-        if (cell.value.trim() === "" || !Number.isFinite(x)) {
-          errors.push({ el: cell, msg: "Every entry needs a number." });
+        const r = parseNumber(cell.value);
+        if (r.error || r.value === undefined) {
+          errors.push({ el: cell, msg: r.error || "Every entry needs a number." });
           return 0;
         }
-        return x;
+        return r.value;
       }));
     },
   };
@@ -69,6 +70,8 @@ export function matrixEditor(host, o) {
 /** Pasting several numbers into one cell fills the grid from that cell (rows by line or ";"). */
 function pasteBlock(ev, cells, i0, j0, onInput) {
   const text = (ev.clipboardData || window.clipboardData).getData("text");
+  // One number (possibly with a decimal comma, "1,5") is pasted as typed text.
+  if (!/[\s;[\]]/.test(text.trim()) && !parseNumber(text).error) return;
   let M;
   try {
     M = parseMatrix(text);

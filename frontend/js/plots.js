@@ -1,6 +1,10 @@
-/** Plotly wrappers: figure builders (cost, channels, gains, probe) and a registry that re-themes and purges. */
+/**
+ * Plotly wrappers: figure builders (cost, channels, gains, probe), clean log ticks, PNG export
+ * figures, and a registry that re-themes and purges. The builders are pure (no DOM, no Plotly):
+ * `build(theme) -> {data, layout}` or `{empty}`.
+ */
 
-import { channelLabel } from "./dom.js";
+import { channelLabel, fmt, powerOfTen } from "./format.js";
 
 const P = () => window.Plotly;
 
@@ -59,18 +63,33 @@ function emptyFigure(t, text) {
   return { empty: text };
 }
 
-const CONFIG = {
+/** No Plotly logo, no "share to cloud" or "edit in Chart Studio": nothing on a plot leaves the lab. */
+export const CONFIG = Object.freeze({
   responsive: true,
   displaylogo: false,
+  showSendToCloud: false,
+  showEditInChartStudio: false,
+  showLink: false,
   modeBarButtonsToRemove: ["select2d", "lasso2d", "toggleSpikelines"],
-};
+});
+
+/**
+ * The mode bar (zoom, pan, reset) is for the mouse: its buttons leave the Tab order, so a
+ * keyboard user tabs from one plot's own PNG button to the next instead of through ~10 hidden
+ * buttons per plot. Plotly rebuilds the buttons on some redraws, hence after every draw.
+ */
+function untab(el) {
+  for (const btn of el.querySelectorAll(".modebar-btn, .modebar a, .modebar button")) btn.tabIndex = -1;
+  const bar = el.querySelector(".modebar-container");
+  if (bar) bar.setAttribute("aria-hidden", "true");
+}
 
 /** Each plot element keeps the function that builds its figure, so a theme change can rebuild it. */
 const live = new Map();
 
 /** Draw (or redraw, diffing with Plotly.react) `build(theme) -> {data, layout}` into `el`. */
 export function show(el, build) {
-  const fig = build(theme());
+  const fig = build({ ...theme(), width: el.clientWidth });
   if (fig.empty !== undefined) {
     if (live.has(el)) purge(el);
     el.dataset.empty = fig.empty;
@@ -78,8 +97,13 @@ export function show(el, build) {
   }
   if (!P()) return;
   delete el.dataset.empty;
+  if (!live.has(el)) el.addEventListener("plotly_afterplot", () => untab(el));
   live.set(el, build);
-  P().react(el, fig.data, fig.layout, { ...CONFIG, toImageButtonOptions: { filename: el.dataset.plot || "plot", scale: 2 } });
+  const done = P().react(el, fig.data, fig.layout, {
+    ...CONFIG, toImageButtonOptions: { filename: el.dataset.plot || "plot", scale: 2 },
+  });
+  untab(el);
+  if (done && done.then) done.then(() => untab(el));
 }
 
 /** Free a plot's Plotly state and listeners (call before dropping or reusing its element). */
@@ -103,16 +127,42 @@ export function retheme() {
 /** Number of plots currently alive (for tests and leak checks). */
 export const livePlots = () => live.size;
 
-export function downloadPng(el, filename) {
+/**
+ * The figure a PNG export draws: the plot as on screen plus a title (the PNG travels without the
+ * page around it) and its legend.
+ */
+export function exportFigure(fig, title) {
+  const layout = fig.layout || {};
+  const margin = layout.margin || {};
+  return {
+    data: fig.data,
+    layout: {
+      ...layout,
+      title: { text: title, x: 0.01, xanchor: "left", y: 0.985, yanchor: "top", yref: "container", font: { size: 15 } },
+      margin: { ...margin, t: Math.max(margin.t || 0, 64) },
+      showlegend: fig.data.length > 1 || Boolean(layout.showlegend),
+    },
+  };
+}
+
+/** Download a live plot as a titled PNG, its size at least 900×450 CSS pixels, scale 2. */
+export async function downloadPng(el, filename, title) {
   if (!P() || !live.has(el)) return;
   const rect = el.getBoundingClientRect();
-  P().downloadImage(el, {
+  const width = Math.max(900, Math.round(rect.width));
+  const fig = exportFigure(live.get(el)({ ...theme(), width }), title || filename);
+  const url = await P().toImage(fig, {
     format: "png",
-    filename,
-    width: Math.max(600, Math.round(rect.width)),
-    height: Math.max(300, Math.round(rect.height)),
+    width,
+    height: Math.max(450, Math.round(rect.height) + 80),
     scale: 2,
   });
+  const a = document.createElement("a");
+  a.href = url;
+  a.download = `${filename}.png`;
+  document.body.append(a);
+  a.click();
+  a.remove();
 }
 
 /* ------------------------------------------------------------------ figures */
@@ -122,7 +172,6 @@ export function costFigure(series, { empty = "No episodes yet" } = {}) {
   return (t) => {
     if (!series.some((s) => s.x.length)) return emptyFigure(t, empty);
     const positive = series.flatMap((s) => s.y).filter((v) => v > 0);
-    const decades = positive.length ? Math.log10(Math.max(...positive) / Math.min(...positive)) : 0;
     const data = series.map((s, i) => ({
       type: "scatter",
       mode: s.x.length > 60 ? "lines" : "lines+markers",
@@ -140,13 +189,46 @@ export function costFigure(series, { empty = "No episodes yet" } = {}) {
         hovermode: "closest",
         xaxis: axis(t, { title: "episode", rangemode: "tozero", ...episodeTicks(series.flatMap((s) => s.x)) }),
         yaxis: axis(t, {
-          title: "episode cost (weighted, a.u.)", type: "log", exponentformat: "power",
-          // A narrow range gets plain numbers; a few decades get 1-2-5 ticks; many, one per decade.
-          ...(decades < 0.5 ? { tickformat: ".3~s" } : decades < 4 ? { dtick: "D2" } : {}),
+          title: "episode cost (weighted, a.u.)", type: "log",
+          ...logTicks(Math.min(...positive), Math.max(...positive)),
         }),
       }),
     };
   };
+}
+
+/**
+ * Ticks for a log axis over [lo, hi] that read cleanly: one per decade ("10², 10³, 10⁴"; every
+ * other decade beyond six) when the range holds two or more; otherwise 1-2-5 (or 1…9) values;
+ * for a very narrow range, evenly spaced round values. Labels are ours, never Plotly's mix of
+ * "2, 10⁴, 5".
+ */
+export function logTicks(lo, hi) {
+  if (!(lo > 0) || !(hi > 0) || !Number.isFinite(lo) || !Number.isFinite(hi)) return {};
+  if (lo > hi) [lo, hi] = [hi, lo];
+  const inRange = (v) => v >= lo * (1 - 1e-9) && v <= hi * (1 + 1e-9);
+  const k0 = Math.floor(Math.log10(lo));
+  const k1 = Math.ceil(Math.log10(hi));
+  const decades = [];
+  for (let k = k0; k <= k1; k++) if (inRange(10 ** k)) decades.push(k);
+  if (decades.length >= 2) {
+    const every = Math.ceil(decades.length / 6);
+    const ks = decades.filter((k) => (k - decades[0]) % every === 0);
+    return { tickmode: "array", tickvals: ks.map((k) => 10 ** k), ticktext: ks.map(powerOfTen) };
+  }
+  for (const mantissas of [[1, 2, 5], [1, 2, 3, 5], [1, 1.5, 2, 3, 4, 5, 6, 7, 8, 9]]) {
+    const vals = [];
+    for (let k = k0; k <= k1; k++) for (const m of mantissas) if (inRange(m * 10 ** k)) vals.push(Number((m * 10 ** k).toPrecision(12)));
+    if (vals.length >= 3) return { tickmode: "array", tickvals: vals, ticktext: vals.map((v) => fmt(v, 3)) };
+  }
+  // Less than a factor of about 1.5: round values at a 1-2-5 step, as on a linear axis.
+  const raw = (hi - lo) / 4 || Math.abs(lo) / 10;
+  const mag = 10 ** Math.floor(Math.log10(raw));
+  const step = [1, 2, 5, 10].map((m) => m * mag).find((x) => x >= raw);
+  const vals = [];
+  for (let v = Math.ceil(lo / step) * step; v <= hi * (1 + 1e-9); v += step) vals.push(Number(v.toPrecision(12)));
+  if (!vals.length) vals.push(Number(lo.toPrecision(4)));
+  return { tickmode: "array", tickvals: vals, ticktext: vals.map((v) => fmt(v, 4)) };
 }
 
 /** Whole-number episode ticks when there are only a few episodes. */
@@ -223,30 +305,39 @@ function gainUnit(kind, input, output) {
   return over(u ? `${u}·s` : "s", y);
 }
 
-/** One trace per gain entry (Kp[i][j], Ki, Kd) over episodes, in three stacked subplots. */
+const GAIN_KINDS = [["Kp", "K_P"], ["Ki", "K_I"], ["Kd", "K_D"]];
+const GAIN_DASH = { Kp: "solid", Ki: "dot", Kd: "dash" };
+
+/** "K_P[bow←heave]": the gain from the error of output `output` to input `input`. */
+export const gainName = (label, input, output) => `${label}[${input.name}←${output.name}]`;
+
+/**
+ * One trace per gain entry (K_P, K_I, K_D of p×q each) over episodes, in three stacked subplots,
+ * each named after the signals it connects (input ← output error) and shown in the legend.
+ */
 export function gainsFigure(episodes, inputs, outputs) {
   return (t) => {
     if (!episodes.length) return emptyFigure(t, "No episodes yet");
-    const kinds = [["Kp", "K_P"], ["Ki", "K_I"], ["Kd", "K_D"]];
-    const { layout, ids } = rows(t, 3, kinds.map(([, label]) => label), "episode");
+    const { layout, ids } = rows(t, 3, GAIN_KINDS.map(([, label]) => label), "episode");
     const x = episodes.map((e) => e.index);
     Object.assign(layout.xaxis, episodeTicks(x));
     const data = [];
-    let c = 0;
-    kinds.forEach(([kind], r) => {
+    GAIN_KINDS.forEach(([kind, label], r) => {
+      let c = 0;
       inputs.forEach((inp, i) => {
         outputs.forEach((out, j) => {
           const unit = gainUnit(kind, inp, out);
-          const name = `${kind}[${i + 1},${j + 1}] ${inp.name}←${out.name}`;
+          const name = gainName(label, inp, out);
           data.push({
             type: "scatter",
             mode: "lines",
             name,
+            legendgroup: kind,
             x,
             y: episodes.map((e) => (e.gains && e.gains[kind] && e.gains[kind][i] ? e.gains[kind][i][j] : 0)),
             xaxis: "x",
             yaxis: ids[r],
-            line: { color: color(c++), width: 1.5 },
+            line: { color: color(c++), width: 1.5, dash: GAIN_DASH[kind] },
             hovertemplate: `%{y:.4g} ${unit}<extra>${name}</extra>`,
           });
         });
@@ -256,7 +347,14 @@ export function gainsFigure(episodes, inputs, outputs) {
       data,
       layout: baseLayout(t, {
         ...layout,
-        showlegend: false,
+        showlegend: true,
+        // Beside the plot when there is room, below it on a phone.
+        legend: (t.width || 1000) >= 400
+          ? { orientation: "v", x: 1.02, xanchor: "left", y: 1, yanchor: "top", font: { size: 10 }, bgcolor: "rgba(0,0,0,0)", traceorder: "grouped", tracegroupgap: 6 }
+          : {
+            orientation: "h", x: 0, y: -0.3, yanchor: "top", font: { size: 10 }, bgcolor: "rgba(0,0,0,0)",
+            traceorder: "grouped",
+          },
         hovermode: "closest",
       }),
     };

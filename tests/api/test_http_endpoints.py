@@ -4,6 +4,8 @@ from __future__ import annotations
 
 import gzip
 import math
+import re
+from pathlib import Path
 from typing import Any
 
 import httpx
@@ -14,9 +16,10 @@ from numpy.testing import assert_allclose
 from scipy.linalg import expm
 
 import pidlab
-from pidlab.api.routes.vendor import plotly_path
 
 from .support import LiveServer
+
+ROOT = Path(__file__).resolve().parents[2]
 
 # docs/paper.md §6 (corrected eq. 34) and §5, written out independently of pidlab.core.
 A = np.array([[0, 1, 0, 0], [-109.21, -4.19, -5.69, -0.24], [0, 0, 0, 1],
@@ -238,22 +241,36 @@ def test_front_end_is_served_with_revalidation(client: httpx.Client) -> None:
     assert again.status_code == 304
 
 
-def test_plotly_is_served_gzipped_and_cached(client: httpx.Client) -> None:
-    path = plotly_path()
-    assert path is not None
-    raw = httpx.Request("GET", "/vendor/plotly.min.js", headers={"Accept-Encoding": "gzip"})
-    r = client.send(client.build_request("GET", "/vendor/plotly.min.js",
-                                         headers=dict(raw.headers)), stream=True)
+def _plotly_file() -> Path:
+    """The vendored bundle the page loads: the one ``<script src="/vendor/...">`` of index.html."""
+    html = (ROOT / "frontend" / "index.html").read_text()
+    names = re.findall(r'src="/vendor/(plotly-[a-z]+-(\d+\.\d+\.\d+)\.min\.js)"', html)
+    assert len(names) == 1, names
+    name, version = names[0]
+    path = ROOT / "frontend" / "vendor" / name
+    # The file is the version its name says, and its licence sits beside it.
+    assert f"v{version}" in path.read_text()[:300]
+    assert (path.parent / name.replace(".min.js", ".LICENSE")).read_text().startswith("MIT License")
+    return path
+
+
+def test_plotly_is_served_gzipped_and_immutable(client: httpx.Client) -> None:
+    path = _plotly_file()
+    url = f"/vendor/{path.name}"
+    r = client.send(client.build_request("GET", url, headers={"Accept-Encoding": "gzip"}),
+                    stream=True)
     compressed = b"".join(r.iter_raw())
     r.close()
     assert r.status_code == 200 and r.headers["content-encoding"] == "gzip"
+    assert r.headers["content-type"].startswith("text/javascript")
     assert gzip.decompress(compressed) == path.read_bytes()
-    assert "max-age=" in r.headers["cache-control"]
-    assert int(r.headers["cache-control"].split("max-age=")[1].split(",")[0]) >= 86400
-    assert client.get("/vendor/plotly.min.js",
-                      headers={"If-None-Match": r.headers["etag"]}).status_code == 304
-    plain = client.get("/vendor/plotly.min.js", headers={"Accept-Encoding": "identity"})
+    assert r.headers["cache-control"] == "public, max-age=31536000, immutable"
+    assert client.get(url, headers={"If-None-Match": r.headers["etag"]}).status_code == 304
+    plain = client.get(url, headers={"Accept-Encoding": "identity"})
     assert plain.content == path.read_bytes()
+    # Only versioned vendored files are served: no unversioned name, no path tricks.
+    for bad in ("/vendor/plotly.min.js", "/vendor/..%2Fapp.js", "/vendor/nothing-1.0.0.min.js"):
+        assert client.get(bad).status_code == 404, bad
 
 
 def test_large_json_is_compressed(client: httpx.Client) -> None:

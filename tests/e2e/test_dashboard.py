@@ -62,7 +62,8 @@ def test_page_loads_clean_and_local(browser: object, server: object) -> None:
     page.wait_for_load_state("networkidle")
     assert rec.console_errors == [] and rec.page_errors == []
     assert rec.foreign_requests() == []
-    assert any(u.endswith("/vendor/plotly.min.js") for u in rec.request_urls)
+    # Plotly is the pinned partial bundle, its version in the file name.
+    assert any(re.search(r"/vendor/plotly-cartesian-\d+\.\d+\.\d+\.min\.js$", u) for u in rec.request_urls)
     ctx.close()
 
 

@@ -6,6 +6,8 @@ import { show, purge, costFigure, downloadPng, color } from "../plots.js";
 import { store } from "../store.js";
 import { weightVector } from "../defaults.js";
 import { comparisonTable, gainsBlock, baselineName } from "./results.js";
+import { rememberedSession, rememberSession } from "./session.js";
+import { costSummary } from "../summaries.js";
 
 let onOpen = () => {};
 const errorLine = () => $('[data-action-error="history"]');
@@ -15,7 +17,7 @@ export function initHistory({ open }) {
   $("[data-history-refresh]").addEventListener("click", refreshHistory);
   $("[data-compare]").addEventListener("click", compareSelected);
   $("[data-compare-close]").addEventListener("click", closeCompare);
-  $('[data-png="compare"]').addEventListener("click", () => downloadPng($('[data-plot="compare"]'), "pidlab-compare"));
+  $('[data-png="compare"]').addEventListener("click", () => downloadPng($('[data-plot="compare"]'), "pidlab-compare", "Episode cost of two sessions"));
 }
 
 /** A plant spec in words. */
@@ -25,8 +27,14 @@ export function plantName(spec) {
   if (!spec) return "—";
   if (typeof spec === "string") return nameOf(spec);
   if (spec.type === "state-space") return "custom state-space";
-  const op = spec.params && spec.params.operating_point;
-  return op ? `${nameOf(spec.id)} ${op.replace("-", "−")}` : nameOf(spec.id);
+  // Parameters in the words the plant publishes for them ("P+ (non-minimum phase)").
+  const published = (plants.find((p) => p.id === spec.id) || {}).parameters || [];
+  const words = Object.entries(spec.params || {}).map(([name, value]) => {
+    const param = published.find((p) => p.name === name);
+    const choice = param && (param.choices || []).find((c) => c.value === value);
+    return choice ? choice.label : `${name} ${value}`;
+  });
+  return words.length ? `${nameOf(spec.id)} · ${words.join(", ")}` : nameOf(spec.id);
 }
 
 export function statusBadge(status) {
@@ -61,12 +69,6 @@ export async function refreshHistory() {
       "tr",
       { dataset: { sessionId: it.id } },
       h("td", {}, check),
-      h("td", {}, created),
-      h("td", {}, it.plant_name || plantName(it.plant)),
-      h("td", {}, statusBadge(it.status)),
-      h("td", { class: "num" }, it.n_episodes ?? "—"),
-      h("td", { class: "num" }, fmt(it.best_cost)),
-      h("td", { class: "reason small" }, it.reason || ""),
       h(
         "td",
         {},
@@ -79,6 +81,12 @@ export async function refreshHistory() {
         h("button", { type: "button", class: "btn tiny danger-ghost", on: { click: (ev) => remove(it.id, ev.currentTarget) }, attrs: { "aria-label": `Delete session of ${created}` } }, "Delete"),
         ),
       ),
+      h("td", {}, created),
+      h("td", {}, it.plant_name || plantName(it.plant)),
+      h("td", {}, statusBadge(it.status)),
+      h("td", { class: "num" }, it.n_episodes ?? "—"),
+      h("td", { class: "num" }, fmt(it.best_cost)),
+      h("td", { class: "reason small" }, it.reason || ""),
     );
   });
   replace(
@@ -92,7 +100,7 @@ export async function refreshHistory() {
         h(
           "tr",
           {},
-          ["Compare", "Created", "Plant", "Status", "Episodes", "Best cost", "Reason", "Actions"].map((t) =>
+          ["Compare", "Actions", "Created", "Plant", "Status", "Episodes", "Best cost", "Reason"].map((t) =>
             h("th", { attrs: { scope: "col" }, class: t === "Episodes" || t === "Best cost" ? "num" : "" }, t),
           ),
         ),
@@ -107,6 +115,7 @@ async function remove(id, btn) {
   btn.disabled = true;
   try {
     await api.deleteSession(id);
+    if (rememberedSession() === id) rememberSession(null);
     const row = btn.closest("tr");
     if (row) row.remove();
     if (store.get("session") && store.get("session").id === id) store.set("session", null);
@@ -157,6 +166,8 @@ async function compareSelected() {
       })),
     ),
   );
+  $('[data-summary="compare"]').textContent = docs
+    .map((d, i) => `${names[i]}: ${costSummary(d.episodes || [])}`).join(" ");
   const body = $("[data-compare-body]");
   const plantDocs = await Promise.all(docs.map((d) => describeFor(d)));
   replace(
@@ -218,6 +229,7 @@ function scenarioWords(sc, plant) {
 
 function closeCompare() {
   purge($('[data-plot="compare"]'));
+  $('[data-summary="compare"]').textContent = "";
   replace($("[data-compare-body]"));
   $("[data-compare-panel]").hidden = true;
 }

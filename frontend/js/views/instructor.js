@@ -77,11 +77,6 @@ export async function refreshInstructor() {
       "tr",
       { dataset: { sessionId: it.id } },
       h("td", {}, who, it.mine ? h("span", { class: "muted small" }, " (you)") : null),
-      h("td", {}, fmtTime(it.created_at)),
-      h("td", {}, it.plant_name || plantName(it.plant)),
-      h("td", {}, statusBadge(it.status)),
-      h("td", { class: "num" }, it.n_episodes ?? "—"),
-      h("td", { class: "num" }, fmt(it.best_cost)),
       h(
         "td",
         {},
@@ -98,6 +93,11 @@ export async function refreshInstructor() {
         }, "Delete") : null,
         ),
       ),
+      h("td", {}, fmtTime(it.created_at)),
+      h("td", {}, it.plant_name || plantName(it.plant)),
+      h("td", {}, statusBadge(it.status)),
+      h("td", { class: "num" }, it.n_episodes ?? "—"),
+      h("td", { class: "num" }, fmt(it.best_cost)),
     );
   });
   replace(
@@ -105,7 +105,7 @@ export async function refreshInstructor() {
     h(
       "table",
       { class: "list" },
-      h("thead", {}, h("tr", {}, ["Who", "Created", "Plant", "Status", "Episodes", "Best cost", "Actions"].map((t) =>
+      h("thead", {}, h("tr", {}, ["Who", "Actions", "Created", "Plant", "Status", "Episodes", "Best cost"].map((t) =>
         h("th", { attrs: { scope: "col" }, class: t === "Episodes" || t === "Best cost" ? "num" : "" }, t)))),
       h("tbody", {}, rows),
     ),

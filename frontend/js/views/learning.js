@@ -6,6 +6,7 @@ import { vectorField, readNumber, clearErrors } from "../fields.js";
 import { sessionDefaults, paperGains, plantKey, weightVector } from "../defaults.js";
 import { zeros } from "../matrix.js";
 import { store } from "../store.js";
+import { TERMINAL } from "../status.js";
 import { readJacobian } from "./probe.js";
 import { readScenario } from "./scenario.js";
 
@@ -62,7 +63,7 @@ async function primeLastGains(doc) {
   if (last && last.key === plantKey(spec)) return;
   try {
     const items = await api.sessions();
-    const hit = items.find((it) => it.plant === doc.id && it.n_episodes > 0 && !["queued", "running"].includes(it.status));
+    const hit = items.find((it) => it.plant === doc.id && it.n_episodes > 0 && TERMINAL.has(it.status));
     if (!hit) return;
     const saved = await api.session(hit.id);
     if (store.get("plantSpec") !== spec || !saved.gains) return;

@@ -5,15 +5,25 @@ import { $, $$, h, replace, fmt, channelLabel } from "../dom.js";
 import { clearErrors, showApiErrors, showFieldError, readNumber } from "../fields.js";
 import { matrixTable, parseMatrix, matrixToText } from "../matrix.js";
 import { store } from "../store.js";
+import { paramControls, plantSpec } from "../params.js";
 
 const CUSTOM = "__custom__";
 const card = () => $('[data-scope="plant"]');
 const select = () => $("[data-plant-select]");
-const opRow = () => $("[data-operating-point]");
+const paramsHost = () => $("[data-plant-params]");
 const customForm = () => $("[data-custom-plant]");
 
-/** Does this catalog plant have the P−/P+ operating points? */
-const hasOperatingPoints = (id) => id === "quadruple-tank";
+/** The parameters a catalog plant publishes (none for a custom model or an older server). */
+const parametersOf = (id) => ((store.get("plants") || []).find((p) => p.id === id) || {}).parameters || [];
+
+/** The controls of the selected plant's parameters. */
+let params = null;
+
+/** Show the selected plant's parameters (with `values`, e.g. from a saved session). */
+function buildParams(id, values = {}) {
+  params = paramControls(paramsHost(), id === CUSTOM ? [] : parametersOf(id), { values, onChange: () => onSelect(false) });
+  for (const el of params.controls) el.disabled = Boolean(store.get("running"));
+}
 
 export async function initPlant() {
   const plants = await api.plants();
@@ -24,32 +34,29 @@ export async function initPlant() {
     plants.map((p) => h("option", { value: p.id }, p.name || p.id)),
     h("option", { value: CUSTOM }, "Custom state-space model…"),
   );
-  sel.addEventListener("change", () => onSelect());
-  for (const r of $$('input[name="operating-point"]')) r.addEventListener("change", () => onSelect());
+  sel.addEventListener("change", () => onSelect(true));
+  buildParams(sel.value);
   customForm().addEventListener("submit", (ev) => {
     ev.preventDefault();
     useCustom();
   });
   store.on("running", (running) => {
     sel.disabled = running;
-    for (const el of $$("input, select, textarea, button", opRow())) el.disabled = running;
+    for (const el of $$("input, select, textarea, button", paramsHost())) el.disabled = running;
     for (const el of $$("input, select, textarea, button", customForm())) el.disabled = running;
   });
 }
 
-function currentSpec() {
+/** The plant spec the controls describe: the id, or `{id, params}` when the plant has parameters. */
+export function currentSpec() {
   const id = select().value;
   if (id === CUSTOM) return null;
-  if (hasOperatingPoints(id)) {
-    const op = ($('input[name="operating-point"]:checked') || {}).value || "P-";
-    return { id, params: { operating_point: op } };
-  }
-  return id;
+  return plantSpec(id, parametersOf(id), params ? params.read() : {});
 }
 
-async function onSelect() {
+async function onSelect(newPlant) {
   const id = select().value;
-  opRow().hidden = !hasOperatingPoints(id);
+  if (newPlant) buildParams(id);
   customForm().hidden = id !== CUSTOM;
   clearErrors(card());
   if (id === CUSTOM) {
@@ -104,10 +111,8 @@ export async function selectSpec(spec) {
     fillCustom(spec);
   } else if (spec && spec.id) {
     select().value = spec.id;
-    const op = spec.params && spec.params.operating_point;
-    if (op) for (const r of $$('input[name="operating-point"]')) r.checked = r.value === op;
   }
-  opRow().hidden = !hasOperatingPoints(select().value);
+  buildParams(select().value, (spec && spec.params) || {});
   customForm().hidden = select().value !== CUSTOM;
   return loadPlant(spec);
 }

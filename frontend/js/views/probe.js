@@ -22,7 +22,7 @@ export function initProbe() {
     plantDoc.jacobian, plantDoc.linear ? "exact J = HΓ of the model" : "J = HΓ of the linearization"));
   $("[data-jhat-eq33]").addEventListener("click", () => setJacobian(paperJacobian(plantDoc), "paper eq. 33"));
   $("[data-jhat-clear]").addEventListener("click", () => setJacobian(null));
-  $('[data-png="probe"]').addEventListener("click", () => downloadPng(plotEl(), "pidlab-probe"));
+  $('[data-png="probe"]').addEventListener("click", () => downloadPng(plotEl(), "pidlab-probe", "Jacobian experiment: probe pulses and responses"));
   store.on("plant", build);
   store.on("running", (running) => {
     for (const el of $$("input, select, button", $('[data-scope="probe"]'))) {
@@ -143,6 +143,8 @@ function renderProbe(result, body) {
   const doc = plantDoc;
   if (!doc) return;
   if (!result) {
+    const summary = $('[data-summary="probe"]');
+    if (summary) summary.textContent = "";
     purge(el);
     show(el, probeFigure(null, doc.inputs, doc.outputs));
     replace($("[data-probe-matrices]"), h("p", { class: "muted small" }, "Ĵ, the exact J and their relative error appear here."));
@@ -155,6 +157,11 @@ function renderProbe(result, body) {
     ? result.pulse_times
     : settle !== undefined && spacing !== undefined ? doc.inputs.map((_, j) => settle + j * spacing) : [];
   show(el, probeFigure(trace, doc.inputs, doc.outputs, pulses));
+  const summary = $('[data-summary="probe"]');
+  if (summary) {
+    summary.textContent = `Each input pulsed for one sample (at t = ${pulses.map((x) => fmt(x)).join(", ")} s) from a settled ` +
+      `operating point; Ĵ is the next-sample change of each output per unit of input (see the table).`;
+  }
 
   const parts = [
     matrixTable(result.jacobian, { caption: "Ĵ (estimated)", rows: doc.outputs, cols: doc.inputs, className: "jhat-table" }),

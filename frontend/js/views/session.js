@@ -6,11 +6,39 @@ import { clearErrors, showApiErrors, showLocalErrors } from "../fields.js";
 import { show, purge, costFigure, channelsFigure, gainsFigure, downloadPng, PID_COLOR, BASE_COLOR } from "../plots.js";
 import { plantKey } from "../defaults.js";
 import { store } from "../store.js";
+import { SessionStatus, TERMINAL, queueWords } from "../status.js";
+import { costSummary, gainsSummary, channelsSummary } from "../summaries.js";
+import { matrixTable } from "../matrix.js";
 import { readSessionBody } from "./learning.js";
 import { normaliseTrace } from "./trajectory.js";
 import { comparisonTable, gainsBlock, baselineName } from "./results.js";
 
-const TERMINAL = new Set(["converged", "max_episodes", "stopped", "diverged", "failed"]);
+/** localStorage key of the session shown in the Lab, so a reload shows it again. */
+const LAST_SESSION = "pidlab.lastSession";
+
+export function rememberSession(id) {
+  try {
+    if (id) localStorage.setItem(LAST_SESSION, id);
+    else localStorage.removeItem(LAST_SESSION);
+  } catch {
+    /* storage blocked: a reload starts empty */
+  }
+}
+
+export function rememberedSession() {
+  try {
+    return localStorage.getItem(LAST_SESSION);
+  } catch {
+    return null;
+  }
+}
+
+const PNG_TITLES = {
+  cost: "Episode cost",
+  gains: "Gains K_P, K_I, K_D per episode",
+  outputs: "Outputs",
+  inputs: "Inputs",
+};
 const plotEls = () => ({
   cost: $('[data-plot="cost"]'),
   gains: $('[data-plot="gains"]'),
@@ -42,7 +70,7 @@ const redraw = coalesce(draw, 250);
 export function initSession({ onFinished } = {}) {
   const els = plotEls();
   for (const key of Object.keys(els)) {
-    $(`[data-png="${key}"]`).addEventListener("click", () => downloadPng(els[key], `pidlab-${key}`));
+    $(`[data-png="${key}"]`).addEventListener("click", () => downloadPng(els[key], `pidlab-${key}`, pngTitle(key)));
   }
   store.on("plant", (plant) => {
     // A new plant: the Lab shows no session until one starts or is reopened.
@@ -53,11 +81,20 @@ export function initSession({ onFinished } = {}) {
 }
 let finishedHook = () => {};
 
+/** "Episode cost — Catamaran (paper-wave), session 1a2b3c4d, converged" */
+function pngTitle(key) {
+  const plant = cur && cur.plant ? cur.plant.name || cur.plant.id : "";
+  const id = cur && cur.id ? `session ${cur.id.slice(0, 8)}` : "";
+  const status = $("[data-status]").textContent;
+  return [PNG_TITLES[key], [plant, id, status].filter(Boolean).join(", ")].filter(Boolean).join(" — ");
+}
+
 /** Drop the current session from the Lab: close its socket, stop polling, purge its plots. */
 export function reset(plant = store.get("plant")) {
   if (cur) {
     if (cur.stream) cur.stream.close();
     clearInterval(cur.poll);
+    clearInterval(cur.queuePoll);
   }
   for (const el of Object.values(plotEls())) purge(el);
   cur = blank(plant);
@@ -70,6 +107,8 @@ export function reset(plant = store.get("plant")) {
   setText("[data-session-id]", "—");
   replace($("[data-comparison]"));
   replace($("[data-final-gains]"));
+  replace($("[data-jhat-used]"));
+  for (const el of document.querySelectorAll("[data-summary]")) el.textContent = "";
   $("[data-exports]").hidden = true;
   $("[data-results-note]").textContent = "The comparison appears when a session ends. Lower is better for every metric.";
   if (plant) {
@@ -82,12 +121,13 @@ function setText(sel, text) {
   $(sel).textContent = text;
 }
 
-/** The status element shows exactly the API's status word. */
-function setStatus(word) {
+/** The status element shows exactly the API's status word; a queued session its place in line. */
+function setStatus(word, doc = null) {
   const el = $("[data-status]");
   el.textContent = word || "";
   el.dataset.word = word || "";
   $("[data-status-empty]").hidden = Boolean(word);
+  $("[data-queue]").textContent = word === SessionStatus.QUEUED ? queueWords(doc) : "";
 }
 
 const sessionScopes = () => [
@@ -95,13 +135,28 @@ const sessionScopes = () => [
 ];
 const errorLine = () => $('[data-action-error="session"]');
 
+/** Say what went wrong where the student is looking: scroll the message into view and focus it. */
+function showStartError(text) {
+  const el = errorLine();
+  el.textContent = text;
+  el.tabIndex = -1;
+  el.scrollIntoView({ block: "nearest" });
+  el.focus({ preventScroll: true });
+}
+
 /** Read the setup, POST the session, then stream it. */
 export async function startLearning() {
   clearErrors(...sessionScopes());
   errorLine().textContent = "";
   const errors = [];
   const body = readSessionBody(errors);
-  if (showLocalErrors(errors)) return;
+  if (errors.length) {
+    // A rejected Start leaves no earlier result on screen as if it were this one's.
+    reset();
+    rememberSession(null);
+    showLocalErrors(errors);
+    return;
+  }
   const btn = $("[data-start]");
   btn.disabled = true;
   let created;
@@ -109,23 +164,29 @@ export async function startLearning() {
     created = await api.createSession(body);
   } catch (err) {
     btn.disabled = false;
+    reset();
+    rememberSession(null);
     if (err instanceof ApiError) {
       const rest = showApiErrors(err.fieldErrors, sessionScopes());
-      if (rest.length || !err.fieldErrors.length) errorLine().textContent = rest.length ? rest.join(" ") : err.message;
+      if (rest.length || !err.fieldErrors.length) showStartError(rest.length ? rest.join(" ") : err.message);
     } else {
-      errorLine().textContent = String(err.message || err);
+      showStartError(String(err.message || err));
     }
     return;
   }
   reset();
   const s = cur;
   s.id = created.id;
+  rememberSession(s.id);
   s.maxEpisodes = body.max_episodes ?? null;
   setText("[data-session-id]", short(s.id));
   $("[data-session-id]").title = s.id;
-  setStatus(created.status || "queued");
+  setStatus(created.status || SessionStatus.QUEUED, created);
   store.set("running", true);
-  $("[data-stop]").disabled = false;
+  const stop = $("[data-stop]");
+  stop.disabled = false;
+  // Start is disabled while the session runs: keep the keyboard focus on the page (on Stop).
+  stop.focus();
   connect(s);
   // The full request (every default filled in) tells us the exact scenario and baseline.
   try {
@@ -133,12 +194,56 @@ export async function startLearning() {
     if (s !== cur) return;
     s.doc = s.doc || doc;
     s.maxEpisodes = (doc.request && doc.request.max_episodes) ?? s.maxEpisodes;
-    if (!TERMINAL.has(doc.status) && $("[data-status]").textContent === "queued") setStatus(doc.status);
+    if (!TERMINAL.has(doc.status) && $("[data-status]").textContent === SessionStatus.QUEUED) setStatus(doc.status, doc);
+    showJacobianUsed(doc);
+    watchQueue(s);
     runBaseline(s, doc.request || body);
   } catch {
     runBaseline(s, body);
   }
   $(".status-panel").scrollIntoView({ behavior: "smooth", block: "start" });
+}
+
+/** While the session waits for a worker, ask for its place in line every second. */
+function watchQueue(s) {
+  clearInterval(s.queuePoll);
+  if ($("[data-status]").textContent !== SessionStatus.QUEUED) return;
+  s.queuePoll = setInterval(async () => {
+    if (s !== cur || $("[data-status]").textContent !== SessionStatus.QUEUED) {
+      clearInterval(s.queuePoll);
+      return;
+    }
+    try {
+      const doc = await api.session(s.id);
+      if (s === cur && $("[data-status]").textContent === SessionStatus.QUEUED && !TERMINAL.has(doc.status)) {
+        setStatus(doc.status, doc);
+      }
+    } catch {
+      /* the stream still tells us when it starts */
+    }
+  }, 1000);
+}
+
+/** The Ĵ the session learns with, with where it came from (the server's probe when none was typed). */
+function showJacobianUsed(doc) {
+  const host = $("[data-jhat-used]");
+  const plant = cur && cur.plant;
+  if (!plant || !Array.isArray(doc.jacobian)) {
+    replace(host);
+    return;
+  }
+  const probed = (doc.request && doc.request.jacobian === "probe") || Boolean(doc.probe);
+  const err = doc.probe && doc.probe.relative_error;
+  const how = probed
+    ? `probed by the server for this session${typeof err === "number" ? ` (relative error ${fmt(100 * err, 3)} %)` : ""}`
+    : "as entered";
+  replace(
+    host,
+    h("div", { class: "jhat-used-block" },
+      h("h3", {}, "Ĵ used"),
+      matrixTable(doc.jacobian, { rows: plant.outputs, cols: plant.inputs, className: "jhat-table" }),
+      h("p", { class: "hint", dataset: { jhatUsedSource: "" } }, `Ĵ ${how}.`)),
+  );
 }
 
 const short = (id) => (id && id.length > 12 ? `${id.slice(0, 8)}…` : id || "—");
@@ -147,7 +252,7 @@ function connect(s) {
   s.stream = openStream(s.id, {
     onFrame: (f) => {
       if (s !== cur) return;
-      if ($("[data-status]").textContent === "queued") setStatus("running");
+      if ($("[data-status]").textContent === SessionStatus.QUEUED) setStatus(SessionStatus.RUNNING);
       addEpisode(s, { index: f.index, cost: f.cost, gains: f.gains });
       const tr = normaliseTrace(f);
       if (tr) {
@@ -261,7 +366,11 @@ async function finish(s, doc = null) {
   }
   showDocument(s, doc);
   store.set("running", false);
-  $("[data-stop]").disabled = true;
+  const stop = $("[data-stop]");
+  const hadFocus = document.activeElement === stop || document.activeElement === document.body;
+  stop.disabled = true;
+  // Stop is disabled now: focus goes back to Start, not to the top of the page.
+  if (hadFocus) $("[data-start]").focus();
   if (doc.gains) {
     store.set("lastGains", { key: plantKey(s.spec), gains: doc.gains, label: `${doc.status}, ${s.episodes.length} episodes` });
   }
@@ -271,10 +380,11 @@ async function finish(s, doc = null) {
 }
 
 function showDocument(s, doc) {
-  setStatus(doc.status);
+  setStatus(doc.status, doc);
   setText("[data-reason]", doc.reason || "—");
   store.set("session", doc);
   renderResults(s, doc);
+  showJacobianUsed(doc);
 }
 
 function renderResults(s, doc) {
@@ -321,6 +431,7 @@ export function openDocument(doc) {
   reset();
   const s = cur;
   s.id = doc.id;
+  rememberSession(doc.id);
   s.doc = doc;
   s.maxEpisodes = doc.request && doc.request.max_episodes;
   s.episodes = (doc.episodes || []).map((e) => ({ index: e.index, cost: e.cost, gains: e.gains }));
@@ -335,10 +446,12 @@ export function openDocument(doc) {
     }
     runBest(s, doc);
   } else {
-    setStatus(doc.status);
+    setStatus(doc.status, doc);
+    showJacobianUsed(doc);
     store.set("running", true);
     $("[data-stop]").disabled = doc.mine === false;
     connect(s);
+    watchQueue(s);
   }
   redraw();
 }
@@ -361,6 +474,8 @@ function draw() {
     const eps = s.episodes;
     jobs.push(() => show(els.cost, costFigure([{ name: "PID", x: eps.map((e) => e.index), y: eps.map((e) => e.cost), color: PID_COLOR }])));
     jobs.push(() => show(els.gains, gainsFigure(eps, plant.inputs, plant.outputs)));
+    setText('[data-summary="cost"]', costSummary(eps));
+    setText('[data-summary="gains"]', gainsSummary(eps, plant.inputs, plant.outputs));
     const n = eps.length;
     setText("[data-episode-count]", n ? `${n}${s.maxEpisodes ? ` / ${s.maxEpisodes}` : ""}` : "—");
     if (n) {
@@ -383,6 +498,8 @@ function draw() {
     }
     jobs.push(() => show(els.outputs, channelsFigure(plant.outputs, ys, { empty: "Outputs of the current episode appear here" })));
     jobs.push(() => show(els.inputs, channelsFigure(plant.inputs, us, { empty: "Inputs of the current episode appear here" })));
+    setText('[data-summary="outputs"]', channelsSummary(plant.outputs, ys));
+    setText('[data-summary="inputs"]', channelsSummary(plant.inputs, us));
   }
   // One plot per animation frame: no single long task, the page stays responsive while streaming.
   const next = () => {

@@ -1,9 +1,13 @@
-"""``/vendor/plotly.min.js`` from the installed plotly package, gzipped once, cached long."""
+"""``/vendor/<file>``: the vendored browser libraries of ``frontend/vendor``, gzipped once, immutable.
+
+Every file name carries its version (``plotly-cartesian-4.1.1.min.js``), so a file never
+changes under its URL and browsers may keep it for a year without revalidating.
+"""
 
 from __future__ import annotations
 
 import gzip
-import importlib.util
+import re
 import threading
 from pathlib import Path
 
@@ -11,61 +15,73 @@ from fastapi import APIRouter, Request
 from starlette.concurrency import run_in_threadpool
 from starlette.responses import Response
 
+import pidlab
 from pidlab.api.errors import problem
 
 router = APIRouter(prefix="/vendor", tags=["vendor"], include_in_schema=False)
 
-CACHE_CONTROL = "public, max-age=2592000"  # 30 days; the ETag changes with the plotly version
+CACHE_CONTROL = "public, max-age=31536000, immutable"
+# A versioned script, its licence or its notes: nothing else is served from here.
+_NAME = re.compile(r"^[a-z0-9][a-z0-9.-]*-\d+\.\d+\.\d+(\.min\.js|\.LICENSE)$|^README\.md$")
+_TYPES = {".js": "text/javascript", ".LICENSE": "text/plain", ".md": "text/markdown"}
 
 
-def plotly_path() -> Path | None:
-    """``plotly/package_data/plotly.min.js`` of the installed plotly (without importing it)."""
-    spec = importlib.util.find_spec("plotly")
-    if spec is None or not spec.submodule_search_locations:
-        return None
-    for folder in spec.submodule_search_locations:
-        path = Path(folder) / "package_data" / "plotly.min.js"
-        if path.is_file():
-            return path
+def vendor_dir() -> Path | None:
+    """``frontend/vendor`` inside the installed wheel, else in the checkout."""
+    for root in (Path(pidlab.__file__).resolve().parent / "frontend",
+                 Path(__file__).resolve().parents[4] / "frontend"):
+        if (root / "vendor").is_dir():
+            return root / "vendor"
     return None
 
 
 class _Asset:
     """One file kept in memory as it is and gzipped, with an ETag from size and mtime."""
 
-    def __init__(self) -> None:
+    def __init__(self, path: Path) -> None:
         self._lock = threading.Lock()
-        self._key: tuple[str, int, float] | None = None
+        self._path = path
+        self._key: tuple[int, float] | None = None
         self.raw = b""
         self.gz = b""
         self.etag = ""
 
-    def load(self, path: Path) -> None:
-        st = path.stat()
-        key = (str(path), st.st_size, st.st_mtime)
+    def load(self) -> None:
+        st = self._path.stat()
+        key = (st.st_size, st.st_mtime)
         with self._lock:
             if key == self._key:
                 return
-            raw = path.read_bytes()
+            raw = self._path.read_bytes()
             self.raw, self.gz = raw, gzip.compress(raw, compresslevel=6, mtime=0)
             self.etag = f'"{st.st_size:x}-{int(st.st_mtime):x}"'
             self._key = key
 
 
-_plotly = _Asset()
+_assets: dict[str, _Asset] = {}
+_assets_lock = threading.Lock()
 
 
-@router.get("/plotly.min.js")
-async def plotly_js(request: Request) -> Response:
-    """Plotly, so the page needs no CDN."""
-    path = plotly_path()
-    if path is None:
-        return problem(404, "plotly is not installed on the server")
-    await run_in_threadpool(_plotly.load, path)
-    headers = {"ETag": _plotly.etag, "Cache-Control": CACHE_CONTROL, "Vary": "Accept-Encoding"}
-    if _plotly.etag in request.headers.get("if-none-match", ""):
+def _asset(name: str) -> _Asset | None:
+    folder = vendor_dir()
+    if folder is None or not _NAME.match(name) or not (folder / name).is_file():
+        return None
+    with _assets_lock:
+        return _assets.setdefault(name, _Asset(folder / name))
+
+
+@router.get("/{name}")
+async def vendored(name: str, request: Request) -> Response:
+    """A vendored library, so the page needs no CDN."""
+    asset = _asset(name)
+    if asset is None:
+        return problem(404, f"no vendored file {name!r}")
+    await run_in_threadpool(asset.load)
+    media = next((t for ext, t in _TYPES.items() if name.endswith(ext)), "application/octet-stream")
+    headers = {"ETag": asset.etag, "Cache-Control": CACHE_CONTROL, "Vary": "Accept-Encoding"}
+    if asset.etag in request.headers.get("if-none-match", ""):
         return Response(status_code=304, headers=headers)
     if "gzip" in request.headers.get("accept-encoding", ""):
         headers["Content-Encoding"] = "gzip"
-        return Response(_plotly.gz, media_type="text/javascript", headers=headers)
-    return Response(_plotly.raw, media_type="text/javascript", headers=headers)
+        return Response(asset.gz, media_type=media, headers=headers)
+    return Response(asset.raw, media_type=media, headers=headers)
