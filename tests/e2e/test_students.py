@@ -371,7 +371,7 @@ def test_the_page_names_no_plant_and_has_no_inline_code() -> None:
     assert not re.search(r"\sstyle\s*=", html), "inline style attribute"
     for path in [ROOT / "frontend" / "index.html", *sorted((ROOT / "frontend" / "js").rglob("*.js"))]:
         text = path.read_text()
-        assert "quadruple" not in text.lower(), path
+        assert "quadruple" not in text.lower() and "catamaran" not in text.lower(), path
         assert "operating_point" not in text and "operating-point" not in text, path
 
 

@@ -81,7 +81,7 @@ export function initSession({ onFinished } = {}) {
 }
 let finishedHook = () => {};
 
-/** "Episode cost — Catamaran (paper-wave), session 1a2b3c4d, converged" */
+/** "Episode cost — <plant name>, session 1a2b3c4d, converged" */
 function pngTitle(key) {
   const plant = cur && cur.plant ? cur.plant.name || cur.plant.id : "";
   const id = cur && cur.id ? `session ${cur.id.slice(0, 8)}` : "";
