@@ -26,7 +26,7 @@ export function sessionDefaults(doc) {
 export const paperJacobian = (doc) => (doc && doc.paper && doc.paper.jacobian_eq33) || null;
 export const paperGains = (doc) => (doc && doc.paper && doc.paper.gains_eq40) || null;
 
-/** The plant's reference baseline controller (the catamaran's eq. 36 LQR), or null. */
+/** The plant's reference baseline controller (e.g. the paper's eq. 36 LQR), or null. */
 export const baselineDefault = (doc) => pick(doc, "defaults.baseline", "default_baseline");
 
 /** A stable key for "the same plant" (used to offer the last learned gains). */
