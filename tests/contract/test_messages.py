@@ -98,3 +98,48 @@ def test_core_errors_are_shown_the_same_way():
                       "msg": "scenario.x0: x0 must have 4 entries", "type": "value_error"}]
     assert located(("delta_u", 1), "delta_u[1] is zero") == "delta_u[1] is zero"
     assert path(("a", 0, "b", 2, 3)) == "a[0].b[2][3]"
+
+
+JUNK = ["x", 1, -1, [], {}, [[]], True, [["x"]], [1e999], {"type": "x"}, {"a": 1}, "probe",
+        [[1, 2], [3]], None, "yes"]
+
+
+def _junk_bodies():
+    for field in ("duration", "control_start", "x0", "u0", "disturbance", "noise_std", "seed"):
+        for j in JUNK:
+            yield SimulationRequest, {"plant": "catamaran", "scenario": {field: j}}
+    for kind in ("none", "pid", "lqr"):
+        for field in ("Kp", "K", "Q", "R", "u_min", "anti_windup"):
+            for j in JUNK:
+                yield SimulationRequest, {"plant": "catamaran", "controller": {"type": kind, field: j}}
+    for kind in ("wave", "step", "irregular-sea"):
+        for field in ("amplitude", "frequency", "phase", "time", "peak_period", "components"):
+            for j in JUNK:
+                yield SimulationRequest, {"plant": "catamaran",
+                                          "scenario": {"disturbance": {"type": kind, field: j}}}
+    for field in ("A", "D", "dt", "domain", "input_names", "name"):
+        for j in JUNK:
+            yield SimulationRequest, {"plant": {"type": "state-space", "A": [[1]], "B": [[1]],
+                                                "C": [[1]], "dt": 1, field: j}}
+    for j in JUNK:
+        yield SimulationRequest, {"plant": {"id": "quadruple-tank", "params": {"p": j}}}
+        yield SimulationRequest, {"plant": j}
+        for field in ("eta", "jacobian", "weights", "probe", "max_episodes", "initial_gains",
+                      "baseline", "scenario"):
+            yield SessionRequest, {"plant": "catamaran", field: j}
+
+
+def test_every_message_is_in_the_projects_words():
+    # Junk in every field: no pydantic default sentence ("Input should ...", "instance of
+    # SomeModel") and no union tag reaches a student.
+    kinds = set()
+    for model, body in _junk_bodies():
+        try:
+            validate(model, body)
+        except InvalidRequest as err:
+            for e in err.errors:
+                kinds.add(e["type"])
+                shown = render(e)["msg"]
+                assert "Input should" not in shown and "instance of" not in shown, (body, shown)
+                assert not any(tag in shown for tag in UNION_TAGS)
+    assert {"finite_number", "vector", "model_type", "literal_error"} <= kinds

@@ -27,6 +27,7 @@ FRIENDLY: dict[str, str] = {
     "int_from_float": "must be a whole number",
     "int_parsing": "must be an integer",
     "bool_type": "must be true or false",
+    "bool_parsing": "must be true or false",
     "string_type": "must be a text",
     "string_too_short": "must not be empty",
     "string_too_long": "may be at most {max_length} characters",

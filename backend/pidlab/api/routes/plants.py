@@ -9,6 +9,7 @@ from pidlab.api.deps import CoreDep
 from pidlab.api.errors import problem
 from pidlab.api.responses import JSONResponse
 from pidlab.api.schemas import DescribeRequest, PlantDocument, PlantSummary, Problem
+from pidlab.contract.messages import errors_of
 from pidlab.core import catalog
 from pidlab.core.errors import PidlabError, UnknownPlantError
 
@@ -35,10 +36,8 @@ async def get_plant(plant_id: str, request: Request, core: CoreDep) -> Response:
         doc = await core(catalog.describe_plant, plant_id, params)
     except UnknownPlantError as err:
         return problem(404, err.msg)
-    except PidlabError as err:
-        loc = list(err.loc[1:]) if err.loc[:1] == ("params",) else list(err.loc)
-        return JSONResponse(
-            {"detail": [{"loc": ["query", *loc], "msg": err.msg, "type": "value_error"}]},
-            status_code=422,
-        )
+    except PidlabError as err:  # a parameter's error: the query string holds the params
+        if err.loc[:1] == ("params",):
+            err.loc = err.loc[1:]
+        return JSONResponse({"detail": errors_of(err, ("query",))}, status_code=422)
     return JSONResponse(doc)
