@@ -84,6 +84,8 @@ def test_it_runs_in_a_simulation_and_its_document_round_trips():
 @pytest.mark.parametrize(("fields", "loc"), [
     ({"significant_wave_height": [-1.0, 1.0]}, ("significant_wave_height", 0)),
     ({"peak_period": 0.0}, ("peak_period",)),
+    ({"peak_period": [8.0, 5e-324]}, ("peak_period", 1)),  # would overflow 2π/T_p
+    ({"significant_wave_height": 1e300}, ("significant_wave_height",)),
     ({"components": 0}, ("components",)),
     ({"components": 1001}, ("components",)),
     ({"seed": -1}, ("seed",)),

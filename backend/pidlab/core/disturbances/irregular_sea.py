@@ -39,12 +39,18 @@ BAND = (0.5, 5.0)
 _BLOCK = 4096  # samples computed at once (bounds the memory of t × components)
 
 
+#: Peak periods and heights beyond these are a units mistake (and overflow the spectrum).
+PERIOD_RANGE = (1e-3, 1e6)
+MAX_HEIGHT = 1e6
+
 if TYPE_CHECKING:
     Heights: TypeAlias = Vec
     Periods: TypeAlias = Vec
 else:
-    Heights = Vector(MAX_SIGNALS, "one per input", NonNegative)
-    Periods = Vector(MAX_SIGNALS, "one per input, s", Positive)
+    Heights = Vector(MAX_SIGNALS, "one per input",
+                     Annotated[NonNegative, Field(le=MAX_HEIGHT)])
+    Periods = Vector(MAX_SIGNALS, "one per input, s",
+                     Annotated[Positive, Field(ge=PERIOD_RANGE[0], le=PERIOD_RANGE[1])])
 
 
 class Spec(DisturbanceSpec):
