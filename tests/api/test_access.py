@@ -34,6 +34,7 @@ def test_access_code_gates_the_api(serve: Callable[..., LiveServer]) -> None:
     assert visitor.get("/").status_code == 200  # the page itself loads, to ask for the code
     me = visitor.get("/api/me").json()
     assert me["access_required"] is True and me["authorized"] is False
+    assert "pidlab_id" not in visitor.cookies  # no identity before the code
     for method, path, body in (("GET", "/api/plants", None),
                                ("POST", "/api/probes", {"plant": "catamaran"}),
                                ("GET", "/api/sessions", None), ("GET", "/api/sessions/x", None),
@@ -45,8 +46,9 @@ def test_access_code_gates_the_api(serve: Callable[..., LiveServer]) -> None:
     assert wrong.status_code == 401 and CODE not in wrong.text
     right = visitor.post("/api/access", json={"code": CODE})
     assert right.status_code == 204
-    cookie = right.headers["set-cookie"]
-    assert cookie.startswith("pidlab_access=") and "HttpOnly" in cookie and CODE not in cookie
+    cookies = right.headers.get_list("set-cookie")
+    assert sorted(c.split("=")[0] for c in cookies) == ["pidlab_access", "pidlab_id"]
+    assert all("HttpOnly" in c and CODE not in c for c in cookies)
     assert visitor.get("/api/plants").status_code == 200
     assert visitor.get("/api/me").json()["authorized"] is True
     script = server.client(headers={"X-Access-Code": CODE})  # scripts may send a header
@@ -71,11 +73,17 @@ def test_access_code_gates_the_stream(serve: Callable[..., LiveServer]) -> None:
 
 
 def test_wrong_codes_are_rate_limited(serve: Callable[..., LiveServer]) -> None:
-    server = serve(access_code=CODE)
-    guesser = server.client()
+    server = serve(access_code=CODE, instructor_code=TEACHER)
+    student = server.client(headers={"X-Access-Code": CODE})  # has an identity
+    statuses = [student.post("/api/access", json={"code": f"guess-{i}", "role": "instructor"}
+                             ).status_code for i in range(12)]
+    assert statuses[:10] == [401] * 10 and statuses[-1] == 429  # 10 per identity
+    r = student.post("/api/access", json={"code": TEACHER, "role": "instructor"})
+    assert r.status_code == 429 and int(r.headers["retry-after"]) >= 1  # even the right one
+    guesser = server.client()  # no identity before the code: the address pays
     statuses = [guesser.post("/api/access", json={"code": f"guess-{i}"}).status_code
-                for i in range(12)]
-    assert statuses[:10] == [401] * 10 and statuses[-1] == 429
+                for i in range(22)]
+    assert statuses[:20] == [401] * 20 and statuses[-1] == 429  # 30 per address in all
 
 
 def test_instructor_deletes_anyones_session(serve: Callable[..., LiveServer]) -> None:
@@ -98,11 +106,12 @@ def test_instructor_deletes_anyones_session(serve: Callable[..., LiveServer]) ->
     assert only_teacher.get("/api/me").json()["instructor"] is True
 
 
-def test_instructor_code_falls_back_to_the_access_code(serve: Callable[..., LiveServer]) -> None:
+def test_no_instructor_without_an_instructor_code(serve: Callable[..., LiveServer]) -> None:
     server = serve(access_code=CODE)
-    teacher = server.client()
-    assert teacher.post("/api/access", json={"code": CODE, "role": "instructor"}).status_code == 204
-    assert teacher.get("/api/me").json()["instructor"] is True
+    student = server.client(headers={"X-Access-Code": CODE})
+    r = student.post("/api/access", json={"code": CODE, "role": "instructor"})
+    assert r.status_code == 401 and "no instructor code" in r.json()["detail"]
+    assert student.get("/api/me").json()["instructor"] is False
 
 
 def test_display_names(server: LiveServer) -> None:
@@ -123,7 +132,7 @@ def test_display_names(server: LiveServer) -> None:
 def test_request_rate_limit(serve: Callable[..., LiveServer]) -> None:
     server = serve(rate=0.001, burst=3)  # three requests, then one every 1000 s
     client = server.client()
-    client.get("/")  # static files are not limited; this one also sets the identity cookie
+    client.get("/api/me")  # sets the identity cookie (from the per-address bucket)
     assert [client.get("/api/plants").status_code for _ in range(3)] == [200, 200, 200]
     r = client.get("/api/plants")
     assert r.status_code == 429
@@ -131,5 +140,5 @@ def test_request_rate_limit(serve: Callable[..., LiveServer]) -> None:
     assert all(client.get("/api/health").status_code == 200 for _ in range(10))  # exempt
     assert client.get("/").status_code == 200
     other = server.client()  # another identity has its own bucket
-    other.get("/")
+    other.get("/api/me")
     assert other.get("/api/plants").status_code == 200

@@ -118,8 +118,9 @@ def test_access_and_instructor_codes() -> None:
     assert creds.is_instructor({INSTRUCTOR_COOKIE: itok}, None)
     assert creds.is_authorized({INSTRUCTOR_COOKIE: itok}, None)
     assert not creds.is_instructor({ACCESS_COOKIE: token}, None)
-    fallback = Credentials(b"k" * 32, "letmein", None)  # instructor falls back to the access code
-    assert fallback.check_code("letmein", "instructor") is not None
+    no_fallback = Credentials(b"k" * 32, "letmein", None)  # no instructor code: no instructor
+    assert no_fallback.check_code("letmein", "instructor") is None
+    assert not no_fallback.is_instructor({}, "letmein")
 
 
 def test_settings_from_env(tmp_path) -> None:  # type: ignore[no-untyped-def]

@@ -17,7 +17,7 @@ from starlette.staticfiles import StaticFiles
 import pidlab
 from pidlab.api import errors
 from pidlab.api.deps import CoreRunner
-from pidlab.api.middleware import GateMiddleware
+from pidlab.api.middleware import Gate, GateMiddleware
 from pidlab.api.responses import JSONResponse
 from pidlab.api.routes import (
     access,
@@ -34,7 +34,6 @@ from pidlab.api.routes import (
 )
 from pidlab.core import jobs
 from pidlab.service.identity import Credentials
-from pidlab.service.limits import RateLimiter
 from pidlab.service.sessions import SessionManager
 from pidlab.service.settings import Settings
 from pidlab.service.store import Store
@@ -72,7 +71,15 @@ def create_app(settings: Settings | None = None) -> FastAPI:
     settings = settings or Settings.from_env()
     store = Store(settings.database_path)
     manager = SessionManager(store, settings)
-    credentials = Credentials(store.secret(), settings.access_code, settings.instructor_code)
+    credentials = Credentials(store.secret(), settings.access_code, settings.instructor_code,
+                              access_max_age=settings.access_max_age,
+                              instructor_max_age=settings.instructor_max_age)
+    gate = Gate(settings, credentials)
+    if credentials.access_required and not credentials.instructor_enabled:
+        log.warning("no instructor code is set, so nobody is instructor; set "
+                    "PIDLAB_INSTRUCTOR_CODE (different from the access code) to enable it")
+    elif settings.access_code is not None and settings.access_code == settings.instructor_code:
+        log.warning("the instructor code is the access code: every student is an instructor")
 
     @asynccontextmanager
     async def lifespan(app: FastAPI) -> AsyncIterator[None]:
@@ -94,11 +101,10 @@ def create_app(settings: Settings | None = None) -> FastAPI:
     app.state.store = store
     app.state.manager = manager
     app.state.credentials = credentials
-    app.state.access_failures = access.failure_limiter()
+    app.state.gate = gate
     app.state.core = CoreRunner()
     errors.install(app)
-    app.add_middleware(GateMiddleware, settings=settings, credentials=credentials,
-                       limiter=RateLimiter(settings.rate, settings.bucket_size))
+    app.add_middleware(GateMiddleware, gate=gate)
     app.add_middleware(GZipMiddleware, minimum_size=1024, compresslevel=6)
     for module in (health, plants, probes, simulations, boundary, convergence, sessions, stream,
                    access, analysis, vendor):

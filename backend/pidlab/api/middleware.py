@@ -1,67 +1,173 @@
-"""The gate every request passes: identity cookie, access code, rate limit, body size and JSON."""
+"""The gate every request passes: Host, cross-site check, identity, codes, rate limits, body."""
 
 from __future__ import annotations
 
 import json
-from http.cookies import SimpleCookie
-from typing import Any
+from dataclasses import dataclass
+from typing import Any, Literal
 
 from starlette.datastructures import Headers, MutableHeaders
+from starlette.requests import cookie_parser
 from starlette.types import ASGIApp, Message, Receive, Scope, Send
 
+from pidlab.api.security import (
+    HostCheck,
+    ProxyTrust,
+    cross_site,
+    parse_networks,
+    security_headers,
+)
 from pidlab.encoding import dumps
-from pidlab.service.identity import ACCESS_HEADER, ID_COOKIE, Credentials, Identity
-from pidlab.service.limits import RateLimiter
+from pidlab.service.identity import (
+    ACCESS_HEADER,
+    ID_COOKIE,
+    NO_IDENTITY,
+    Credentials,
+    Identity,
+)
+from pidlab.service.limits import GuessLimiter, RateLimiter
 from pidlab.service.settings import Settings
 
 IDENTITY_SCOPE_KEY = "pidlab.identity"
+SCHEME_SCOPE_KEY = "pidlab.scheme"
 COOKIE_MAX_AGE = 400 * 24 * 3600  # the longest browsers keep a cookie
 
 #: /api routes that work without the access code.
 OPEN_PATHS = frozenset({"/api/health", "/api/access", "/api/me"})
-#: /api routes that are not rate limited.
+#: /api routes that are not rate limited (and never refused for want of a new identity).
 UNLIMITED_PATHS = frozenset({"/api/health"})
 _BODY_METHODS = frozenset({"POST", "PUT", "PATCH"})
+Mint = Literal["yes", "try", "no"]
 
 
 def parse_cookies(headers: Headers) -> dict[str, str]:
-    """Cookies of a request (malformed ones ignored)."""
-    raw = headers.get("cookie")
-    if not raw:
-        return {}
-    jar: SimpleCookie = SimpleCookie()
-    try:
-        jar.load(raw)
-    except Exception:  # http.cookies raises CookieError on garbage
-        return {}
-    return {k: m.value for k, m in jar.items()}
+    """Cookies of a request, with Starlette's lenient parser.
 
-
-def identify(scope: Scope, credentials: Credentials) -> tuple[Identity, str | None]:
-    """Who is calling, and the cookie value to set when the identity is new."""
-    headers = Headers(scope=scope)
-    cookies = parse_cookies(headers)
-    header = headers.get(ACCESS_HEADER)
-    ident = credentials.parse_identity(cookies.get(ID_COOKIE))
-    new_cookie = None
-    if ident is None:
-        ident, new_cookie = credentials.new_identity()
-    identity = Identity(
-        id=ident,
-        label=credentials.label(ident),
-        is_new=new_cookie is not None,
-        authorized=credentials.is_authorized(cookies, header),
-        instructor=credentials.is_instructor(cookies, header),
-    )
-    return identity, new_cookie
+    A foreign cookie on the same host (another lab app on another port) with a
+    JSON value, a space, a quote or non-ASCII must not hide ours, as it does
+    with ``http.cookies.SimpleCookie``.
+    """
+    return cookie_parser(headers.get("cookie", ""))
 
 
 def cookie_header(name: str, value: str, *, secure: bool, max_age: int = COOKIE_MAX_AGE) -> str:
-    """A ``Set-Cookie`` value: HttpOnly, SameSite=Lax, whole site."""
+    """A ``Set-Cookie`` value: HttpOnly, SameSite=Lax, whole site (``max_age`` 0 deletes)."""
     parts = [f"{name}={value}", "Path=/", f"Max-Age={max_age}", "HttpOnly", "SameSite=Lax"]
     if secure:
         parts.append("Secure")
     return "; ".join(parts)
+
+
+def is_https(scope: Scope) -> bool:
+    """Whether the client reached us over TLS (``X-Forwarded-Proto`` from trusted proxies)."""
+    return bool(scope.get(SCHEME_SCOPE_KEY) == "https")
+
+
+@dataclass(frozen=True)
+class Refusal:
+    """An answer the gate gives instead of the route."""
+
+    status: int
+    detail: str
+    headers: dict[str, str]
+
+
+def _retry(wait: float) -> int:
+    return max(1, int(wait + 0.999))
+
+
+class Gate:
+    """The server's door policy, shared by the middleware and the access routes.
+
+    * the client address (``X-Forwarded-For`` only from ``PIDLAB_TRUSTED_PROXIES``);
+    * wrong codes, in ``POST /api/access`` or an ``X-Access-Code`` header on any
+      request, counted per identity and per address by one ``GuessLimiter``;
+    * identities handed out only to authorized callers, on ``/api`` responses,
+      at most ``identity_rate`` per second per address (after ``identity_burst``);
+    * the request rate per identity (callers without one share a per-address bucket).
+    """
+
+    def __init__(self, settings: Settings, credentials: Credentials) -> None:
+        self.settings = settings
+        self.credentials = credentials
+        self.trust = ProxyTrust(parse_networks(settings.trusted_proxies,
+                                               "PIDLAB_TRUSTED_PROXIES"))
+        self.hosts = HostCheck(settings.allowed_hosts, settings.host)
+        self.requests = RateLimiter(settings.rate, settings.bucket_size)
+        self.guesses = GuessLimiter(settings.guess_interval)
+        self.new_identities = RateLimiter(settings.identity_rate, settings.identity_burst)
+
+    def guess_refusal(self, address: str, ident: str | None) -> Refusal | None:
+        """429 while this caller may not have a code checked, else ``None``."""
+        wait = self.guesses.wait(address, ident)
+        if wait <= 0:
+            return None
+        retry = _retry(wait)
+        return Refusal(429, f"Too many wrong codes; try again in {retry} s.",
+                       {"Retry-After": str(retry)})
+
+    def mint(self, address: str) -> tuple[str, str] | Refusal:
+        """A new identity and its cookie value, or 429 when the address made too many."""
+        wait = self.new_identities.acquire(address)
+        if wait > 0:
+            retry = _retry(wait)
+            return Refusal(429, (
+                "Too many new visitors from your network address right now; "
+                f"try again in {retry} s (a browser that keeps its cookies needs this once)."),
+                {"Retry-After": str(retry)})
+        return self.credentials.new_identity()
+
+    def identify(self, scope: Scope, *, mint: Mint) -> tuple[Identity, str | None] | Refusal:
+        """Who is calling, and the identity cookie to set when a new one was handed out.
+
+        ``mint``: whether to hand an authorized caller without one a new identity
+        (``try``: only if the address has one left, never refusing the request).
+        """
+        headers = Headers(scope=scope)
+        address, scheme = self.trust.client(scope)
+        scope[SCHEME_SCOPE_KEY] = scheme
+        cookies = parse_cookies(headers)
+        ident = self.credentials.parse_identity(cookies.get(ID_COOKIE))
+        header = headers.get(ACCESS_HEADER)
+        creds = self.credentials
+        if header is not None and (creds.access_required or creds.instructor_enabled):
+            refusal = self.guess_refusal(address, ident)
+            if refusal is not None:
+                return refusal
+        check = creds.check(cookies, header)
+        if check.wrong_header:
+            self.guesses.failed(address, ident)
+        new_cookie = None
+        if ident is None and check.authorized:
+            if mint == "yes" or (mint == "try" and self.new_identities.peek(address) <= 0):
+                minted = self.mint(address)
+                if isinstance(minted, Refusal):
+                    return minted
+                ident, new_cookie = minted
+            elif scope["type"] == "websocket":  # a script with the header and no cookie jar
+                ident, _ = creds.new_identity()
+        identity = Identity(
+            id=ident or NO_IDENTITY,
+            label=creds.label(ident) if ident else "",
+            is_new=new_cookie is not None,
+            authorized=check.authorized,
+            instructor=check.instructor,
+            address=address,
+        )
+        return identity, new_cookie
+
+    def rate_refusal(self, identity: Identity) -> Refusal | None:
+        """429 when this caller sends requests faster than ``PIDLAB_RATE``."""
+        known = identity.id != NO_IDENTITY and not identity.is_new
+        wait = self.requests.acquire(identity.id if known else f"addr:{identity.address}")
+        if wait <= 0:
+            return None
+        retry = _retry(wait)
+        rate = self.settings.rate
+        return Refusal(429, (
+            f"Too many requests: at most {rate:g} per second "
+            f"(bursts of {self.settings.bucket_size:g}). Try again in {retry} s."),
+            {"Retry-After": str(retry)})
 
 
 async def _send_json(send: Send, status: int, content: Any,
@@ -71,6 +177,10 @@ async def _send_json(send: Send, status: int, content: Any,
     raw += [(k.lower().encode(), v.encode()) for k, v in (headers or {}).items()]
     await send({"type": "http.response.start", "status": status, "headers": raw})
     await send({"type": "http.response.body", "body": body})
+
+
+async def _refuse(send: Send, refusal: Refusal) -> None:
+    await _send_json(send, refusal.status, {"detail": refusal.detail}, refusal.headers)
 
 
 def _json_problem(body: bytes) -> str | None:
@@ -93,59 +203,81 @@ def _json_problem(body: bytes) -> str | None:
 class GateMiddleware:
     """Pure ASGI middleware in front of every route.
 
-    * gives each caller an anonymous identity (signed ``pidlab_id`` cookie, set on
-      its first response, static files included);
-    * with an access code configured, answers 401 on ``/api`` routes other than
-      ``OPEN_PATHS`` without the access cookie or ``X-Access-Code`` header;
-    * rate-limits ``/api`` per identity (callers without a valid cookie share a
-      bucket per client address), answering 429 with ``Retry-After``;
+    * answers only ``Host`` names it serves (400 otherwise; DNS rebinding);
+    * puts the security headers (CSP, nosniff, no framing, referrer policy) on
+      every response;
+    * refuses state-changing ``/api`` requests another site could have forged (403);
+    * identifies the caller (``Gate.identify``): with an access code configured,
+      answers 401 on ``/api`` routes other than ``OPEN_PATHS`` without the access
+      cookie or ``X-Access-Code`` header; 429 with ``Retry-After`` past a limit;
     * refuses request bodies over ``max_body_bytes`` with 413 (declared or
       streamed) and bodies that are not JSON with 422.
     """
 
-    def __init__(self, app: ASGIApp, *, settings: Settings, credentials: Credentials,
-                 limiter: RateLimiter) -> None:
+    def __init__(self, app: ASGIApp, *, gate: Gate) -> None:
         self.app = app
-        self.settings = settings
-        self.credentials = credentials
-        self.limiter = limiter
+        self.gate = gate
+        self.settings = gate.settings
 
     async def __call__(self, scope: Scope, receive: Receive, send: Send) -> None:
         if scope["type"] == "websocket":
-            scope[IDENTITY_SCOPE_KEY], _ = identify(scope, self.credentials)
-            await self.app(scope, receive, send)
+            await self._websocket(scope, receive, send)
             return
         if scope["type"] != "http":
             await self.app(scope, receive, send)
             return
-        identity, new_cookie = identify(scope, self.credentials)
-        scope[IDENTITY_SCOPE_KEY] = identity
+        headers = Headers(scope=scope)
         path: str = scope["path"]
+        host = headers.get("host", "")
+        extra = security_headers(path, host if self.gate.hosts.allowed(host) else "")
+        new_cookie: list[str] = []
+        inner_send = send
+
+        async def send_with_headers(message: Message) -> None:
+            if message["type"] == "http.response.start":
+                out = MutableHeaders(scope=message)
+                for key, value in extra:
+                    if key.decode() not in out:
+                        out.raw.append((key, value))
+                for cookie in new_cookie:
+                    out.append("set-cookie", cookie)
+            await inner_send(message)
+
+        send = send_with_headers
+        if not self.gate.hosts.allowed(host):
+            await _send_json(send, 400, {"detail": (
+                "This server does not answer to that host name; its administrator can add "
+                "it to PIDLAB_ALLOWED_HOSTS.")})
+            return
         is_api = path == "/api" or path.startswith("/api/")
-
-        if new_cookie is not None:
-            secure = scope.get("scheme") == "https"
-            set_cookie = cookie_header(ID_COOKIE, new_cookie, secure=secure)
-            inner_send = send
-
-            async def send_with_cookie(message: Message) -> None:
-                if message["type"] == "http.response.start":
-                    MutableHeaders(scope=message).append("set-cookie", set_cookie)
-                await inner_send(message)
-
-            send = send_with_cookie
+        verdict = cross_site(scope["method"], headers, self.settings.allowed_origins)
+        if is_api and verdict == "cross-site":
+            await _send_json(send, 403, {"detail": (
+                "Cross-site request refused: send it from the pidlab page itself, "
+                "or with Content-Type: application/json.")})
+            return
+        if is_api and verdict == "not-json":
+            await _send_json(send, 422, {"detail": [{
+                "loc": ["body"], "type": "model_attributes_type",
+                "msg": "the body must be a JSON object, sent with Content-Type: application/json",
+            }]})
+            return
+        mint: Mint = "no"
+        if is_api:
+            mint = "try" if path in UNLIMITED_PATHS else "yes"
+        found = self.gate.identify(scope, mint=mint)
+        if isinstance(found, Refusal):
+            await _refuse(send, found)
+            return
+        identity, cookie = found
+        scope[IDENTITY_SCOPE_KEY] = identity
+        if cookie is not None:
+            new_cookie.append(cookie_header(ID_COOKIE, cookie, secure=is_https(scope)))
 
         if is_api and path not in UNLIMITED_PATHS:
-            client = scope.get("client")
-            key = identity.id if not identity.is_new else f"addr:{client[0] if client else '?'}"
-            wait = self.limiter.acquire(key)
-            if wait > 0:
-                retry = max(1, int(wait + 0.999))
-                rate = self.settings.rate
-                await _send_json(send, 429, {"detail": (
-                    f"Too many requests: at most {rate:g} per second "
-                    f"(bursts of {self.settings.bucket_size:g}). Try again in {retry} s.")},
-                    {"Retry-After": str(retry)})
+            refusal = self.gate.rate_refusal(identity)
+            if refusal is not None:
+                await _refuse(send, refusal)
                 return
 
         if is_api and path not in OPEN_PATHS and not identity.authorized:
@@ -158,7 +290,7 @@ class GateMiddleware:
             body = await self._read_body(scope, receive, send)
             if body is None:
                 return
-            ctype = Headers(scope=scope).get("content-type", "").split(";")[0].strip().lower()
+            ctype = headers.get("content-type", "").split(";")[0].strip().lower()
             if body and (ctype == "application/json" or ctype.endswith("+json")):
                 problem = _json_problem(body)
                 if problem is not None:
@@ -166,6 +298,18 @@ class GateMiddleware:
                         {"loc": ["body"], "msg": problem, "type": "json_invalid"}]})
                     return
             receive = _replay(body, receive)
+        await self.app(scope, receive, send)
+
+    async def _websocket(self, scope: Scope, receive: Receive, send: Send) -> None:
+        if not self.gate.hosts.allowed(Headers(scope=scope).get("host")):
+            await send({"type": "websocket.close", "code": 1008})  # a 403 to the handshake
+            return
+        found = self.gate.identify(scope, mint="no")
+        if isinstance(found, Refusal):  # too many wrong codes: treated as no code at all
+            address, _ = self.gate.trust.client(scope)
+            found = (Identity(id=NO_IDENTITY, label="", is_new=False, authorized=False,
+                              instructor=False, address=address), None)
+        scope[IDENTITY_SCOPE_KEY] = found[0]
         await self.app(scope, receive, send)
 
     async def _read_body(self, scope: Scope, receive: Receive, send: Send) -> bytes | None:

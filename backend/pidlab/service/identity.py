@@ -7,8 +7,12 @@ import hashlib
 import hmac
 import re
 import secrets
+import time
+from collections.abc import Callable, Mapping
 from dataclasses import dataclass
 from typing import Literal
+
+from itsdangerous import BadSignature, TimestampSigner
 
 ID_COOKIE = "pidlab_id"
 ACCESS_COOKIE = "pidlab_access"
@@ -18,16 +22,20 @@ ACCESS_HEADER = "x-access-code"
 Role = Literal["student", "instructor"]
 
 _ID_RE = re.compile(r"^[A-Za-z0-9_-]{16,64}$")
+#: The id of a caller that has no identity yet (before the access code, when one is set).
+NO_IDENTITY = ""
 
 
 @dataclass(frozen=True)
 class Identity:
     """Who is calling, as far as the server can tell.
 
-    ``id`` is the anonymous identity (owner of sessions); ``is_new`` means the
-    cookie has to be set on this response; ``authorized`` is whether the caller
-    may use the API when an access code is configured; ``instructor`` whether it
-    holds the instructor credential.
+    ``id`` is the anonymous identity (owner of sessions), ``NO_IDENTITY`` for a
+    caller that has not given the access code yet; ``is_new`` means the cookie
+    has to be set on this response; ``authorized`` is whether the caller may use
+    the API when an access code is configured; ``instructor`` whether it holds
+    the instructor credential; ``address`` the client's address (the forwarded
+    one only from a trusted proxy), which per-address limits key on.
     """
 
     id: str
@@ -35,29 +43,54 @@ class Identity:
     is_new: bool
     authorized: bool
     instructor: bool
+    address: str = "?"
+
+
+@dataclass(frozen=True)
+class CodeCheck:
+    """What the credentials of one request prove.
+
+    ``wrong_header`` is set when an ``X-Access-Code`` header was sent that is
+    none of the configured codes: a guess, which the caller pays for.
+    """
+
+    authorized: bool
+    instructor: bool
+    wrong_header: bool
 
 
 class Credentials:
     """Signs identity cookies and checks access codes, keyed by the server secret.
 
-    Codes are only ever compared with ``hmac.compare_digest``; a cookie holds
-    an HMAC of the code, never the code, so changing the code invalidates it.
+    Codes are only ever compared with ``hmac.compare_digest``. An access cookie
+    holds a fingerprint of the code (never the code), a random nonce and a signed
+    timestamp: changing the code invalidates it, it expires ``max_age`` seconds
+    after it was issued whatever the browser does, and signing out revokes its
+    nonce. There is no fallback: without an instructor code nobody is instructor.
     """
 
-    def __init__(self, secret: bytes, access_code: str | None, instructor_code: str | None) -> None:
+    def __init__(self, secret: bytes, access_code: str | None, instructor_code: str | None, *,
+                 access_max_age: int = 7 * 24 * 3600, instructor_max_age: int = 12 * 3600,
+                 clock: Callable[[], float] = time.time) -> None:
         self._secret = secret
-        self._access_code = access_code
-        self._instructor_code = instructor_code or access_code
+        self._codes: dict[Role, str | None] = {"student": access_code,
+                                               "instructor": instructor_code}
+        self.max_age: dict[Role, int] = {"student": access_max_age,
+                                         "instructor": instructor_max_age}
+        self._clock = clock
+        self._signers = {role: _Signer(secret, salt=f"pidlab-access-{role}", clock=clock)
+                         for role in ("student", "instructor")}
+        self._revoked: dict[str, float] = {}  # nonce -> when its token would expire anyway
 
     @property
     def access_required(self) -> bool:
         """Whether an access code protects the API."""
-        return self._access_code is not None
+        return self._codes["student"] is not None
 
     @property
     def instructor_enabled(self) -> bool:
         """Whether an instructor credential exists at all."""
-        return self._instructor_code is not None
+        return self._codes["instructor"] is not None
 
     # -- identity cookie ---------------------------------------------------
     def _sign(self, value: str) -> str:
@@ -84,46 +117,76 @@ class Credentials:
         return f"guest-{digest[:6]}"
 
     # -- access and instructor credentials ---------------------------------
-    def _token(self, role: Role) -> str | None:
-        code = self._access_code if role == "student" else self._instructor_code
+    def _fingerprint(self, role: Role) -> str | None:
+        code = self._codes[role]
         if code is None:
             return None
         msg = f"{role}:".encode() + code.encode()
-        return hmac.new(self._secret, msg, hashlib.sha256).hexdigest()
+        return hmac.new(self._secret, msg, hashlib.sha256).hexdigest()[:32]
+
+    def _code_is(self, code: str | None, role: Role) -> bool:
+        expected = self._codes[role]
+        return (code is not None and expected is not None
+                and hmac.compare_digest(code.encode(), expected.encode()))
 
     def check_code(self, code: str, role: Role) -> str | None:
         """The cookie value granting ``role`` if ``code`` is right, else ``None``."""
-        expected = self._access_code if role == "student" else self._instructor_code
-        if expected is None or not hmac.compare_digest(code.encode(), expected.encode()):
+        if not self._code_is(code, role):
             return None
-        return self._token(role)
+        payload = f"{self._fingerprint(role)}.{secrets.token_urlsafe(12)}"
+        return self._signers[role].sign(payload).decode()
 
-    def _valid(self, token: str | None, role: Role) -> bool:
-        expected = self._token(role)
-        return bool(token) and expected is not None and hmac.compare_digest(
-            str(token).encode(), expected.encode()
-        )
+    def _nonce(self, token: str | None, role: Role) -> str | None:
+        """The nonce of a valid, unexpired, unrevoked ``role`` token, else ``None``."""
+        fingerprint = self._fingerprint(role)
+        if not token or fingerprint is None:
+            return None
+        try:
+            payload = self._signers[role].unsign(token, max_age=self.max_age[role]).decode()
+        except (BadSignature, UnicodeDecodeError):  # SignatureExpired is a BadSignature
+            return None
+        held, _, nonce = payload.partition(".")
+        if not hmac.compare_digest(held, fingerprint) or not nonce or nonce in self._revoked:
+            return None
+        return nonce
 
-    def _header_is(self, header: str | None, role: Role) -> bool:
-        expected = self._access_code if role == "student" else self._instructor_code
-        return (
-            header is not None
-            and expected is not None
-            and hmac.compare_digest(header.encode(), expected.encode())
-        )
+    def revoke(self, token: str | None, role: Role) -> bool:
+        """Make a token invalid before it expires (sign-out); ``False`` if it was not valid."""
+        nonce = self._nonce(token, role)
+        if nonce is None:
+            return False
+        now = self._clock()
+        self._revoked = {n: t for n, t in self._revoked.items() if t > now}
+        self._revoked[nonce] = now + self.max_age[role]
+        return True
 
-    def is_instructor(self, cookies: dict[str, str], header: str | None) -> bool:
+    def check(self, cookies: Mapping[str, str], header: str | None) -> CodeCheck:
+        """What the cookies and ``X-Access-Code`` header of a request prove."""
+        header_student = self._code_is(header, "student")
+        header_instructor = self._code_is(header, "instructor")
+        instructor = header_instructor or (
+            self._nonce(cookies.get(INSTRUCTOR_COOKIE), "instructor") is not None)
+        authorized = (not self.access_required or instructor or header_student
+                      or self._nonce(cookies.get(ACCESS_COOKIE), "student") is not None)
+        any_code = self.access_required or self.instructor_enabled
+        wrong = header is not None and any_code and not (header_student or header_instructor)
+        return CodeCheck(authorized=authorized, instructor=instructor, wrong_header=wrong)
+
+    def is_instructor(self, cookies: Mapping[str, str], header: str | None) -> bool:
         """Whether the caller holds the instructor credential (cookie or header)."""
-        return self._valid(cookies.get(INSTRUCTOR_COOKIE), "instructor") or self._header_is(
-            header, "instructor"
-        )
+        return self.check(cookies, header).instructor
 
-    def is_authorized(self, cookies: dict[str, str], header: str | None) -> bool:
+    def is_authorized(self, cookies: Mapping[str, str], header: str | None) -> bool:
         """Whether the caller may use the API (always, when no access code is set)."""
-        if not self.access_required:
-            return True
-        return (
-            self._valid(cookies.get(ACCESS_COOKIE), "student")
-            or self._header_is(header, "student")
-            or self.is_instructor(cookies, header)
-        )
+        return self.check(cookies, header).authorized
+
+
+class _Signer(TimestampSigner):
+    """``TimestampSigner`` reading the time from an injectable clock (tests pass one)."""
+
+    def __init__(self, secret: bytes, *, salt: str, clock: Callable[[], float]) -> None:
+        super().__init__(secret, salt=salt)
+        self._clock = clock
+
+    def get_timestamp(self) -> int:
+        return int(self._clock())

@@ -9,6 +9,7 @@ app and to uvicorn (docs/api.md and docs/instructors.md list them all).
 
 from __future__ import annotations
 
+import ipaddress
 import os
 from collections.abc import Collection, Mapping
 from contextvars import ContextVar
@@ -91,6 +92,14 @@ class Settings(BaseSettings):
     keep_alive_timeout: int = Field(5, ge=1)
     header_timeout: float = Field(10.0, gt=0, allow_inf_nan=False)
     body_timeout: float = Field(30.0, gt=0, allow_inf_nan=False)
+    # the gate: proxies believed, host names answered, code cookies, identities, guesses
+    trusted_proxies: Annotated[tuple[str, ...], NoDecode] = ()  # addresses or networks
+    allowed_hosts: Annotated[tuple[str, ...], NoDecode] = ()  # besides localhost and IPs
+    access_max_age: int = Field(7 * 24 * 3600, ge=1)  # s a class-code cookie is honoured
+    instructor_max_age: int = Field(12 * 3600, ge=1)  # s an instructor sign-in is honoured
+    identity_rate: float = Field(0.5, gt=0, allow_inf_nan=False)  # new identities/s/address
+    identity_burst: float = Field(120.0, ge=1, allow_inf_nan=False)  # ... after this many
+    guess_interval: float = Field(3.0, gt=0, allow_inf_nan=False)  # s per wrong code/address
 
     @classmethod
     def settings_customise_sources(
@@ -116,6 +125,24 @@ class Settings(BaseSettings):
         if isinstance(items, (list, tuple)):
             return tuple(_normalise_origin(o) for o in items if isinstance(o, str) and o.strip())
         return items
+
+    @field_validator("trusted_proxies", "allowed_hosts", mode="before")
+    @classmethod
+    def _comma_list(cls, value: Any) -> Any:
+        items = value.split(",") if isinstance(value, str) else value
+        if isinstance(items, (list, tuple)):
+            return tuple(h.strip() for h in items if isinstance(h, str) and h.strip())
+        return items
+
+    @field_validator("trusted_proxies")
+    @classmethod
+    def _networks(cls, value: tuple[str, ...]) -> tuple[str, ...]:
+        for entry in value:
+            try:
+                ipaddress.ip_network(entry, strict=False)
+            except ValueError:
+                raise ValueError(f"{entry!r} is not an IP address or network") from None
+        return value
 
     @field_validator("access_code", "instructor_code")
     @classmethod

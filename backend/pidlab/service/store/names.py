@@ -3,7 +3,7 @@
 from __future__ import annotations
 
 import secrets
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from typing import TYPE_CHECKING
 
 if TYPE_CHECKING:
@@ -49,6 +49,24 @@ class NameRepository:
                 ):
                     names[str(r["id"])] = str(r["name"])
         return names
+
+    def claim(self, identity: str, name: str, key: Callable[[str], str], *, now: float) -> bool:
+        """Set ``identity``'s name unless another identity's has the same ``key``; ``False`` then.
+
+        Checked and written in one transaction, so two people cannot take one name at once.
+        """
+        wanted = key(name)
+        with self._db.write() as conn:
+            for row in conn.execute("SELECT name FROM identities WHERE id != ?", (identity,)):
+                if key(str(row["name"])) == wanted:
+                    return False
+            conn.execute(
+                "INSERT INTO identities (id, name, updated_at) VALUES (?, ?, ?)"
+                " ON CONFLICT (id) DO UPDATE SET name = excluded.name,"
+                " updated_at = excluded.updated_at",
+                (identity, name, now),
+            )
+        return True
 
     def set(self, identity: str, name: str | None, *, now: float) -> None:
         """Set (or with ``None`` clear) an identity's display name."""
