@@ -8,6 +8,9 @@ import pytest
 from websockets.exceptions import ConnectionClosed
 from websockets.sync.client import connect
 
+from pidlab.api.security import ProxyTrust, parse_networks
+from pidlab.service.identity import Credentials
+
 from .support import LiveServer, wait_until_done
 
 CODE = "otter-42"
@@ -142,3 +145,46 @@ def test_request_rate_limit(serve: Callable[..., LiveServer]) -> None:
     other = server.client()  # another identity has its own bucket
     other.get("/api/me")
     assert other.get("/api/plants").status_code == 200
+
+
+def test_access_tokens_expire_and_revoke_on_the_server() -> None:
+    now = [1_000_000.0]
+    creds = Credentials(b"k" * 32, CODE, TEACHER, access_max_age=60, instructor_max_age=10,
+                        clock=lambda: now[0])
+    token = creds.check_code(CODE, "student")
+    teacher = creds.check_code(TEACHER, "instructor")
+    assert token and teacher
+    assert creds.is_authorized({"pidlab_access": token}, None)
+    now[0] += 11  # past the instructor's 10 s, within the student's 60 s
+    assert not creds.is_instructor({"pidlab_instructor": teacher}, None)
+    assert creds.is_authorized({"pidlab_access": token}, None)
+    now[0] += 50
+    assert not creds.is_authorized({"pidlab_access": token}, None)
+    fresh = creds.check_code(TEACHER, "instructor")
+    assert creds.is_instructor({"pidlab_instructor": fresh}, None)
+    assert creds.revoke(fresh, "instructor")
+    assert not creds.is_instructor({"pidlab_instructor": fresh}, None)
+    other = creds.check_code(TEACHER, "instructor")  # signing in again works at once
+    assert creds.is_instructor({"pidlab_instructor": other}, None)
+    changed = Credentials(b"k" * 32, "new-code", TEACHER, clock=lambda: now[0])
+    assert not changed.is_authorized({"pidlab_access": creds.check_code(CODE, "student") or ""},
+                                     None)  # a new code invalidates the old cookies
+
+
+@pytest.mark.parametrize(("peer", "forwarded", "proto", "expected"), [
+    ("10.0.0.5", "1.2.3.4", "https", ("10.0.0.5", "http")),  # not a trusted proxy
+    ("127.0.0.1", "1.2.3.4", "https", ("1.2.3.4", "https")),
+    ("127.0.0.1", "6.6.6.6, 1.2.3.4", "http", ("1.2.3.4", "http")),  # right-most untrusted
+    ("127.0.0.1", "1.2.3.4, 172.16.0.9", "https", ("1.2.3.4", "https")),  # two proxies
+    ("127.0.0.1", "junk", None, ("127.0.0.1", "http")),
+])
+def test_forwarded_headers_only_from_trusted_proxies(
+        peer: str, forwarded: str, proto: str | None, expected: tuple[str, str]) -> None:
+    trust = ProxyTrust(parse_networks(["127.0.0.1", "172.16.0.0/12"], "X"))
+    headers = [(b"x-forwarded-for", forwarded.encode())]
+    if proto:
+        headers.append((b"x-forwarded-proto", proto.encode()))
+    scope = {"type": "http", "client": (peer, 5000), "scheme": "http", "headers": headers}
+    assert trust.client(scope) == expected
+    with pytest.raises(ValueError, match="PIDLAB_TRUSTED_PROXIES"):
+        parse_networks(["10.0.0.0/8", "proxy.example"], "PIDLAB_TRUSTED_PROXIES")
