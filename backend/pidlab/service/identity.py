@@ -12,8 +12,6 @@ from collections.abc import Callable, Mapping
 from dataclasses import dataclass
 from typing import Literal
 
-from itsdangerous import BadSignature, TimestampSigner
-
 ID_COOKIE = "pidlab_id"
 ACCESS_COOKIE = "pidlab_access"
 INSTRUCTOR_COOKIE = "pidlab_instructor"
@@ -78,7 +76,7 @@ class Credentials:
         self.max_age: dict[Role, int] = {"student": access_max_age,
                                          "instructor": instructor_max_age}
         self._clock = clock
-        self._signers = {role: _Signer(secret, salt=f"pidlab-access-{role}", clock=clock)
+        self._signers = {role: TimestampSigner(secret, salt=f"pidlab-access-{role}", clock=clock)
                          for role in ("student", "instructor")}
         self._revoked: dict[str, float] = {}  # nonce -> when its token would expire anyway
 
@@ -134,16 +132,15 @@ class Credentials:
         if not self._code_is(code, role):
             return None
         payload = f"{self._fingerprint(role)}.{secrets.token_urlsafe(12)}"
-        return self._signers[role].sign(payload).decode()
+        return self._signers[role].sign(payload)
 
     def _nonce(self, token: str | None, role: Role) -> str | None:
         """The nonce of a valid, unexpired, unrevoked ``role`` token, else ``None``."""
         fingerprint = self._fingerprint(role)
         if not token or fingerprint is None:
             return None
-        try:
-            payload = self._signers[role].unsign(token, max_age=self.max_age[role]).decode()
-        except (BadSignature, UnicodeDecodeError):  # SignatureExpired is a BadSignature
+        payload = self._signers[role].unsign(token, max_age=self.max_age[role])
+        if payload is None:
             return None
         held, _, nonce = payload.partition(".")
         if not hmac.compare_digest(held, fingerprint) or not nonce or nonce in self._revoked:
@@ -181,12 +178,34 @@ class Credentials:
         return self.check(cookies, header).authorized
 
 
-class _Signer(TimestampSigner):
-    """``TimestampSigner`` reading the time from an injectable clock (tests pass one)."""
+class TimestampSigner:
+    """``value.timestamp.mac``: a value and when it was signed, under an HMAC-SHA256.
+
+    The same idea as ``itsdangerous.TimestampSigner``, in the dozen lines this needs
+    (no dependency for it); ``clock`` is injectable so tests need not wait.
+    """
 
     def __init__(self, secret: bytes, *, salt: str, clock: Callable[[], float]) -> None:
-        super().__init__(secret, salt=salt)
+        self._key = hmac.new(secret, b"signer:" + salt.encode(), hashlib.sha256).digest()
         self._clock = clock
 
-    def get_timestamp(self) -> int:
-        return int(self._clock())
+    def _mac(self, signed: str) -> str:
+        mac = hmac.new(self._key, signed.encode(), hashlib.sha256).digest()
+        return base64.urlsafe_b64encode(mac).decode().rstrip("=")
+
+    def sign(self, value: str) -> str:
+        """``value`` with the current time, signed."""
+        signed = f"{value}.{int(self._clock()):x}"
+        return f"{signed}.{self._mac(signed)}"
+
+    def unsign(self, token: str, *, max_age: float) -> str | None:
+        """The value, if the signature holds and it was signed at most ``max_age`` s ago."""
+        signed, _, mac = token.rpartition(".")
+        if not signed or not hmac.compare_digest(mac.encode(), self._mac(signed).encode()):
+            return None
+        value, _, stamp = signed.rpartition(".")
+        try:
+            age = self._clock() - int(stamp, 16)
+        except ValueError:
+            return None
+        return value if 0 <= age <= max_age else None
