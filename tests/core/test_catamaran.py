@@ -64,7 +64,7 @@ def test_zoh_equals_scipy_expm(plant):
     assert_allclose(phi, phi_ref, rtol=1e-12, atol=1e-14)
     assert_allclose(gamma, gamma_ref, rtol=1e-10, atol=1e-16)
     kernel = plant.kernel_model()
-    assert_allclose(kernel.Phi, phi_ref, rtol=1e-12, atol=1e-14)
+    assert_allclose(kernel.dynamics.Phi, phi_ref, rtol=1e-12, atol=1e-14)
     assert_allclose(kernel.H, CAT_C, rtol=0, atol=0)
 
 

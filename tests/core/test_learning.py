@@ -319,7 +319,7 @@ def test_an_internal_error_ends_the_session_as_failed(monkeypatch):
         raise RuntimeError("engine exploded")
 
     run = jobs.prepare_session(paper_session_body())
-    monkeypatch.setattr(learning, "simulate", broken)
+    monkeypatch.setattr(learning.Episode, "run", broken)
     assert list(run) == []  # the exception does not escape the iteration
     assert run.status == "failed"
     assert "engine exploded" in run.reason

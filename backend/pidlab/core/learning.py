@@ -1,4 +1,10 @@
-"""Episode-by-episode learning of matrix PID gains (eqs. 27, 29, 31) with a divergence guard."""
+"""Episode-by-episode learning of matrix PID gains, with a divergence guard and eq. 21.
+
+The gain updates themselves (eqs. 27, 29, 31, applied at every sample) run inside the
+compiled engine, in ``pidlab.core.engine.equations.learn``; this module repeats the
+episode (the paper's "iterations"), carries the learned gains from one episode to the
+next, keeps the best ones, and decides when to stop.
+"""
 
 from __future__ import annotations
 
@@ -13,7 +19,7 @@ from pidlab.core.controllers import Controller, Gains
 from pidlab.core.errors import ParameterError
 from pidlab.core.plants.base import Plant
 from pidlab.core.scenario import Scenario
-from pidlab.core.simulate import LearningLaw, Trajectory, simulate
+from pidlab.core.simulate import Episode, LearningLaw, Trajectory
 from pidlab.core.status import SessionStatus
 
 #: What eq. 21 is, and what it does not promise (shown beside ρ and η_max).
@@ -125,8 +131,14 @@ class Learner:
     """
 
     def __init__(self, plant: Plant, scenario: Scenario, pid: Controller, law: LearningLaw,
-                 rule: StopRule) -> None:
+                 rule: StopRule, *, integral_start: str = "control_start",
+                 derivative: str = "error") -> None:
         self.plant = plant
+        #: the engine's conventions (see :func:`pidlab.core.simulate.simulate`)
+        self.integral_start = integral_start
+        self.derivative = derivative
+        self._episode = Episode(plant, scenario, pid, law, integral_start=integral_start,
+                                derivative=derivative)
         self.scenario = scenario
         self.pid = pid
         self.law = law
@@ -154,22 +166,22 @@ class Learner:
             if self._stop.is_set():
                 self._end(SessionStatus.STOPPED, f"stopped by the user after {index - 1} episodes")
                 return
-            entering = self.gains.copy()
+            entering = self.gains
             limit = COST_BLOWUP * first_cost if first_cost else np.inf
-            traj = simulate(self.plant, self.scenario, self.pid, self.law, self.gains,
-                            learn=True, cost_limit=limit)
-            gains_ok = all(np.isfinite(m).all() for m in (self.gains.Kp, self.gains.Ki, self.gains.Kd))
+            traj = self._episode.run(entering, learn=True, cost_limit=limit)
+            learned = traj.gains if traj.gains is not None else entering
+            gains_ok = all(np.isfinite(m).all() for m in (learned.Kp, learned.Ki, learned.Kd))
             if traj.diverged or not gains_ok or not np.isfinite(traj.cost):
                 what = traj.reason or "the gains became infinite"
-                self.gains = entering
                 self._end(SessionStatus.DIVERGED, self._diverged_reason(index, what))
                 return
+            self.gains = learned
             if traj.cost < self.best_cost:
                 self.best_cost, self.best_episode = traj.cost, index
                 self._best_gains = entering
                 self.best_trajectory = traj
             first_cost = first_cost if first_cost is not None else traj.cost
-            yield EpisodeRecord(index, traj.cost, self.gains.copy(), traj)
+            yield EpisodeRecord(index, traj.cost, learned, traj)
             if previous is not None:
                 change = abs(previous - traj.cost) / max(abs(previous), 1e-300)
                 flat = flat + 1 if change < self.rule.tolerance else 0

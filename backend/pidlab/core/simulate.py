@@ -8,17 +8,24 @@ from typing import Any
 
 import numpy as np
 
-from pidlab.core import _kernel
+from pidlab.core import engine
 from pidlab.core.controllers import Controller, Gains
+from pidlab.core.engine import EpisodeStatus
+from pidlab.core.errors import ParameterError
 from pidlab.core.plants.base import Plant
 from pidlab.core.scenario import Scenario
 
 _REASONS = {
-    _kernel.NON_FINITE: "a value became infinite or NaN",
-    _kernel.OUTPUT_LIMIT: "an output exceeded {limit:g} {unit}",
-    _kernel.INPUT_LIMIT: "an input exceeded {limit:g} {unit}",
-    _kernel.COST_LIMIT: "the episode cost exceeded {cost_limit:.3g}",
+    EpisodeStatus.NON_FINITE: "a value became infinite or NaN",
+    EpisodeStatus.OUTPUT_LIMIT: "an output exceeded {limit:g} {unit}",
+    EpisodeStatus.INPUT_LIMIT: "an input exceeded {limit:g} {unit}",
+    EpisodeStatus.COST_LIMIT: "the episode cost exceeded {cost_limit:.3g}",
 }
+
+#: ``simulate(integral_start=...)``: e_I sums from control start (default) or from t₀.
+INTEGRAL_STARTS = ("control_start", "t0")
+#: ``simulate(derivative=...)``: e_d differentiates the error (default, the paper) or −y.
+DERIVATIVES = ("error", "measurement")
 
 
 @dataclass(frozen=True)
@@ -59,6 +66,8 @@ class Trajectory:
     reason: str
     k_on: int
     u0: np.ndarray
+    #: The PID gains at the end of the episode (the learned ones when learning).
+    gains: Gains | None = None
 
     def to_dict(self, max_points: int | None = None) -> dict[str, Any]:
         """``{"t", "y", "u"}``: full resolution, or for display (``max_points`` given)
@@ -105,6 +114,9 @@ def simulate(
     gains: Gains | None = None,
     learn: bool = False,
     cost_limit: float = np.inf,
+    *,
+    integral_start: str = "control_start",
+    derivative: str = "error",
 ) -> Trajectory:
     """Run one episode.
 
@@ -114,58 +126,113 @@ def simulate(
         Its weights define the episode cost (zero without it); with ``learn`` its Ĵ and
         η also drive the learning law.
     gains : Gains, optional
-        PID gains to start from (default: the controller's). With ``learn`` they are
-        updated in place at every sample once control is on (eqs. 27, 29, 31), so the
-        caller carries them over to the next episode.
+        PID gains to start from (default: the controller's); never modified. With
+        ``learn`` the engine updates a working copy at every sample once control is on
+        (eqs. 27, 29, 31); the result's ``gains`` are the gains the episode ended with,
+        which the caller carries over to the next episode.
     cost_limit : float
         The episode is cut as diverged once its cost exceeds this.
+    integral_start : ``"control_start"`` or ``"t0"``
+        Where e_I starts summing: at control start (pidlab's default) or at the first
+        sample t₀, as the paper writes e_I = Σ_{k≤n} e(t_k) Δt (the integral then already
+        holds the open-loop error when control starts).
+    derivative : ``"error"`` or ``"measurement"``
+        e_d as the backward difference of the error (the paper) or of −y (no derivative
+        kick when the reference steps); the chosen e_d enters the law, the cost (eq. 25)
+        and the learning law (eq. 31).
     """
-    km = plant.kernel_model()
-    ref, dist, noise = scenario.signals()
-    N = ref.shape[0]
-    p, q, n = plant.n_inputs, plant.n_outputs, plant.n_states
-    g = controller.gains if gains is None else gains
-    if controller.type == "lqr":
-        x_target, u_base = lqr_target(plant, scenario)
-    else:
-        x_target, u_base = np.zeros(n), scenario.u0
-    sat = controller.saturation
-    u_min = sat.u_min if sat is not None else np.zeros(p)
-    u_max = sat.u_max if sat is not None else np.zeros(p)
-    if law is not None:
-        jt = np.ascontiguousarray(law.jacobian.T)
-        wp, wi, wd, eta = law.W_P, law.W_I, law.W_D, law.eta
-    else:
-        jt, wp, wi, wd, eta = np.zeros((p, q)), np.zeros(q), np.zeros(q), np.zeros(q), 0.0
-    Y = np.zeros((N, q))
-    U = np.zeros((N, p))
-    limit = plant.divergence_limit
-    u_lo = km.u_lo if km.u_lo is not None else np.full(p, -np.inf)
-    u_hi = km.u_hi if km.u_hi is not None else np.full(p, np.inf)
-    status, k_end, cost = _kernel.run_episode(
-        km.kind, km.Phi, km.Gamma, km.H, km.params, u_lo, u_hi, plant.dt,
-        scenario.x0, scenario.u0, u_base, x_target, ref, dist, noise, scenario.k_on,
-        g.Kp, g.Ki, g.Kd, controller.K, u_min, u_max, sat is not None,
-        sat.anti_windup if sat is not None else False,
-        learn and law is not None, jt, wp, wi, wd, float(eta),
-        float(limit), float(min(cost_limit, 1e300)),
-        Y, U,
-    )
-    t = scenario.times()[:k_end]
-    reason = ""
-    if status != _kernel.OK:
-        at = scenario.times()[min(k_end, N - 1)]
-        what = _REASONS[status].format(limit=limit, unit=_unit_hint(plant, status),
-                                       cost_limit=cost_limit)
-        reason = f"{what} at t = {at:.2f} s"
-    return Trajectory(
-        t=t, y=Y[:k_end], u=U[:k_end], w=dist[:k_end], ref=ref[:k_end],
-        cost=float(cost) if np.isfinite(cost) else float("nan"),
-        diverged=status != _kernel.OK, reason=reason, k_on=scenario.k_on, u0=scenario.u0,
-    )
+    episode = Episode(plant, scenario, controller, law, integral_start=integral_start,
+                      derivative=derivative)
+    return episode.run(gains, learn=learn, cost_limit=cost_limit)
+
+
+class Episode:
+    """One scenario under one controller, set up once for the engine and run many times.
+
+    A learning session repeats the same episode with new gains: the plant's arrays, the
+    signals and the fixed part of the control law are built here once, and :meth:`run`
+    only hands the engine the gains. The keyword options are those of :func:`simulate`.
+    """
+
+    def __init__(self, plant: Plant, scenario: Scenario, controller: Controller,
+                 law: LearningLaw | None = None, *, integral_start: str = "control_start",
+                 derivative: str = "error") -> None:
+        if integral_start not in INTEGRAL_STARTS:
+            raise ParameterError(f"integral_start must be one of {', '.join(INTEGRAL_STARTS)}",
+                                 ("integral_start",))
+        if derivative not in DERIVATIVES:
+            raise ParameterError(f"derivative must be one of {', '.join(DERIVATIVES)}",
+                                 ("derivative",))
+        self.plant, self.scenario, self.controller = plant, scenario, controller
+        km = plant.kernel_model()
+        self._ref, self._dist, noise = scenario.signals()
+        p, q, n = plant.n_inputs, plant.n_outputs, plant.n_states
+        if controller.type == "lqr":
+            x_target, u_base = lqr_target(plant, scenario)
+        else:
+            x_target, u_base = np.zeros(n), scenario.u0
+        sat = controller.saturation
+        if law is not None:
+            self._learning = engine.Learning(_c(law.jacobian.T), _c(law.W_P), _c(law.W_I),
+                                             _c(law.W_D), float(law.eta), False)
+        else:
+            self._learning = engine.Learning(np.zeros((p, q)), np.zeros(q), np.zeros(q),
+                                             np.zeros(q), 0.0, False)
+        self._plant = engine.PlantArrays(
+            km.dynamics, _c(km.H),
+            _c(km.u_lo) if km.u_lo is not None else np.full(p, -np.inf),
+            _c(km.u_hi) if km.u_hi is not None else np.full(p, np.inf),
+            float(plant.dt),
+        )
+        self._signals = engine.Signals(_c(scenario.x0), _c(scenario.u0), _c(self._ref),
+                                       _c(self._dist), _c(noise), int(scenario.k_on))
+        self._law = engine.ControlLaw(
+            _c(controller.K), _c(x_target), _c(u_base),
+            _c(sat.u_min) if sat is not None else np.zeros(p),
+            _c(sat.u_max) if sat is not None else np.zeros(p),
+            sat is not None, sat.anti_windup if sat is not None else False,
+        )
+        self._conventions = engine.Conventions(
+            integral_from_t0=integral_start == "t0",
+            derivative_on_measurement=derivative == "measurement",
+        )
+        self._times = scenario.times()
+
+    def run(self, gains: Gains | None = None, learn: bool = False,
+            cost_limit: float = np.inf) -> Trajectory:
+        """One episode from ``gains`` (default: the controller's); see :func:`simulate`."""
+        g = self.controller.gains if gains is None else gains
+        learning = self._learning._replace(enabled=learn) if learn else self._learning
+        limit = self.plant.divergence_limit
+        limits = engine.Limits(float(limit), float(min(cost_limit, 1e300)))
+        working = engine.WorkingGains.copy_of(g.Kp, g.Ki, g.Kd)
+        N = self._times.shape[0]
+        record = engine.Record(np.zeros((N, self.plant.n_outputs)),
+                               np.zeros((N, self.plant.n_inputs)))
+        status, k_end, cost = engine.run_episode(self._plant, self._signals, self._law, learning,
+                                                 self._conventions, limits, working, record)
+        reason = ""
+        if status != EpisodeStatus.OK:
+            at = self._times[min(k_end, N - 1)]
+            what = _REASONS[status].format(limit=limit, unit=_unit_hint(self.plant, status),
+                                           cost_limit=cost_limit)
+            reason = f"{what} at t = {at:.2f} s"
+        scenario = self.scenario
+        return Trajectory(
+            t=self._times[:k_end], y=record.Y[:k_end], u=record.U[:k_end],
+            w=self._dist[:k_end], ref=self._ref[:k_end],
+            cost=cost if np.isfinite(cost) else float("nan"),
+            diverged=status != EpisodeStatus.OK, reason=reason, k_on=scenario.k_on,
+            u0=scenario.u0, gains=Gains(working.Kp, working.Ki, working.Kd),
+        )
+
+
+def _c(a: np.ndarray) -> np.ndarray:
+    """A C-contiguous float64 array (no copy when it already is): one compiled signature."""
+    return np.ascontiguousarray(a, dtype=float)
 
 
 def _unit_hint(plant: Plant, status: int) -> str:
-    signals = plant.outputs if status == _kernel.OUTPUT_LIMIT else plant.inputs
+    signals = plant.outputs if status == EpisodeStatus.OUTPUT_LIMIT else plant.inputs
     units = sorted({s.unit for s in signals if s.unit})
     return "/".join(units) if units else "units"

@@ -3,15 +3,13 @@
 from __future__ import annotations
 
 from abc import ABC, abstractmethod
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from typing import Any
 
 import control
 import numpy as np
 
-# Kernel plant kinds understood by the compiled engine (pidlab.core.simulate).
-KIND_LINEAR = 0
-KIND_QUADRUPLE_TANK = 1
+from pidlab.core.engine import LinearDynamics
 
 
 @dataclass(frozen=True)
@@ -27,30 +25,31 @@ class Signal:
 
 @dataclass(frozen=True)
 class KernelModel:
-    """Plain arrays the compiled engine needs to step a plant.
+    """What the compiled engine needs to step a plant.
 
     Attributes
     ----------
-    kind : int
-        ``KIND_LINEAR`` (x⁺ = Φx + Γu) or ``KIND_QUADRUPLE_TANK``.
-    Phi : (n, n) array
-    Gamma : (n, p) array
+    dynamics : NamedTuple
+        The plant's parameters for the engine; its class selects the compiled step
+        (``LinearDynamics(Phi, Gamma)`` for x⁺ = Φx + Γu; a nonlinear plant registers its
+        own with ``pidlab.core.engine.register_dynamics`` in a module beside the plant).
     H : (q, n) array
         Output matrix, y = H x (every plant here has a linear read-out).
-    params : (m,) array
-        Physical parameters of a nonlinear plant (empty for linear ones).
     u_lo, u_hi : (p,) arrays or None
         The actuator's physical range; the applied input is clipped to it.
     """
 
-    kind: int
-    Phi: np.ndarray
-    Gamma: np.ndarray
+    dynamics: Any
     H: np.ndarray
-    params: np.ndarray = field(default_factory=lambda: np.zeros(0))
     #: Physical actuator range (p,) each; None: unlimited.
     u_lo: np.ndarray | None = None
     u_hi: np.ndarray | None = None
+
+    @classmethod
+    def linear(cls, phi: np.ndarray, gamma: np.ndarray, h: np.ndarray) -> KernelModel:
+        """x⁺ = Φx + Γu, y = Hx."""
+        return cls(LinearDynamics(np.ascontiguousarray(phi, dtype=float),
+                                  np.ascontiguousarray(gamma, dtype=float)), h)
 
 
 @dataclass(frozen=True)

@@ -6,7 +6,7 @@ from typing import Any
 
 import numpy as np
 
-from pidlab.core.plants.base import KIND_LINEAR, KernelModel, LinearModel, Plant, Signal
+from pidlab.core.plants.base import KernelModel, LinearModel, Plant, Signal
 
 # docs/paper.md §6: the model that reproduces the paper's own numbers.
 A = np.array(
@@ -64,7 +64,7 @@ class Catamaran(Plant):
 
     def kernel_model(self) -> KernelModel:
         phi, gamma = self._discrete
-        return KernelModel(KIND_LINEAR, phi, gamma, C)
+        return KernelModel.linear(phi, gamma, C)
 
     def steady_state(self, u0: np.ndarray) -> np.ndarray:
         return np.asarray(np.linalg.solve(A, -B @ u0), dtype=float)

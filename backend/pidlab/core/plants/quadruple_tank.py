@@ -8,7 +8,8 @@ from typing import Any
 import numpy as np
 
 from pidlab.core.errors import ParameterError
-from pidlab.core.plants.base import KIND_QUADRUPLE_TANK, KernelModel, LinearModel, Plant, Signal
+from pidlab.core.plants.base import KernelModel, LinearModel, Plant, Signal
+from pidlab.core.plants.quadruple_tank_dynamics import TankParameters
 
 G = 981.0  # cm/s²
 AREA = np.array([28.0, 32.0, 28.0, 32.0])  # A1..A4, cm²
@@ -83,12 +84,13 @@ class QuadrupleTank(Plant):
     def kernel_model(self) -> KernelModel:
         k1, k2 = self.op.k
         g1, g2 = self.op.gamma
-        params = np.array(
-            [*AREA, *OUTLET, G, k1, k2, g1, g2, TANK_HEIGHT, float(SUBSTEPS)], dtype=float
-        )
-        h = np.eye(2, 4)
-        return KernelModel(KIND_QUADRUPLE_TANK, np.eye(4), np.zeros((4, 2)), h, params,
-                           u_lo=np.full(2, PUMP_RANGE[0]), u_hi=np.full(2, PUMP_RANGE[1]))
+        A1, A2, A3, A4 = (float(a) for a in AREA)
+        a1, a2, a3, a4 = (float(a) for a in OUTLET)
+        dynamics = TankParameters(A1=A1, A2=A2, A3=A3, A4=A4, a1=a1, a2=a2, a3=a3, a4=a4,
+                                  g=G, k1=k1, k2=k2, gamma1=g1, gamma2=g2,
+                                  height=TANK_HEIGHT, substeps=SUBSTEPS)
+        return KernelModel(dynamics, np.eye(2, 4), u_lo=np.full(2, PUMP_RANGE[0]),
+                           u_hi=np.full(2, PUMP_RANGE[1]))
 
     def steady_state(self, u0: np.ndarray) -> np.ndarray:
         k1, k2 = self.op.k

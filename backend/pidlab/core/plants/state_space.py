@@ -9,7 +9,7 @@ import numpy as np
 from pidlab.contract.messages import validate
 from pidlab.contract.plants import StateSpaceSpec
 from pidlab.core.errors import ParameterError
-from pidlab.core.plants.base import KIND_LINEAR, KernelModel, LinearModel, Plant, Signal, zoh
+from pidlab.core.plants.base import KernelModel, LinearModel, Plant, Signal, zoh
 from pidlab.core.shapes import matrix
 
 #: Larger model entries are a units problem, and overflow the discretisation or the LQR.
@@ -79,7 +79,7 @@ class StateSpacePlant(Plant):
 
     def kernel_model(self) -> KernelModel:
         phi, gamma = self._discrete
-        return KernelModel(KIND_LINEAR, phi, gamma, self._model.C)
+        return KernelModel.linear(phi, gamma, self._model.C)
 
     def steady_state(self, u0: np.ndarray) -> np.ndarray:
         phi, gamma = self._discrete

@@ -1,0 +1,197 @@
+"""One episode, sample by sample: the engine's loop over the equations of ``equations.py``.
+
+At every sample t_k the loop measures, forms the errors, adds the stage cost and learns
+(once control is on), applies the control law and the actuator, and steps the plant:
+
+    measure → e, e_I, e_d → cost (eqs. 23-25) → learn (eqs. 27/29/31) → u (eq. 22) → x⁺
+
+The cost and the learning law act from the sample after control start (they compare
+t_{n+1} with t_n); e_I is held while the command or the actuator is clipped
+(conditional integration). One loop is compiled per kind of plant dynamics
+(``engine.dynamics``), cached on disk by numba.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import math
+import threading
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+from numba import njit
+
+from pidlab.core.engine.arguments import (
+    ControlLaw,
+    Conventions,
+    EpisodeStatus,
+    Learning,
+    Limits,
+    PlantArrays,
+    Record,
+    Signals,
+    WorkingGains,
+)
+from pidlab.core.engine.dynamics import advance, step_source
+from pidlab.core.engine.equations import (
+    actuate,
+    control_law,
+    error_difference,
+    integral,
+    learn,
+    measure,
+    measurement_difference,
+    stage_cost,
+    tracking_error,
+)
+
+_ENGINE_DIR = Path(__file__).resolve().parent
+
+
+def _compile_loop(source_key: int, conventions: Conventions) -> Any:
+    """The episode loop for one set of conventions, as a fresh numba dispatcher.
+
+    The conventions are compile-time constants of the loop (numba freezes closure
+    values), so the default loop carries no branch for the options it does not use.
+    numba invalidates a cached function only when its own file changes; this loop is
+    compiled together with ``equations.py``, ``dynamics.py`` and a plant's dynamics
+    module, so ``source_key``, a hash of all of them, is captured too (numba puts closure
+    values in the disk-cache key): editing any of them recompiles, and an unchanged tree
+    hits the cache.
+    """
+    integral_from_t0 = conventions.integral_from_t0
+    derivative_on_measurement = conventions.derivative_on_measurement
+
+    @njit(cache=True, nogil=True)
+    def run_episode(plant, signals, law, learning, limits, gains, record):  # pragma: no cover - compiled
+        source_key  # noqa: B018 - referenced so that numba's cache key includes it
+        N, q = signals.ref.shape
+        n = signals.x0.shape[0]
+        p = signals.u0.shape[0]
+        dt = plant.dt
+        k_on = signals.k_on
+        k_first = 0 if integral_from_t0 else k_on  # e_I's first sample
+        x = signals.x0.copy()
+        x_next = np.empty(n)
+        y = np.empty(q)
+        y_prev = np.zeros(q)
+        e = np.empty(q)
+        e_prev = np.zeros(q)
+        eI = np.zeros(q)
+        eI_prev = np.zeros(q)
+        ed = np.zeros(q)
+        ed_prev = np.zeros(q)
+        u = np.empty(p)
+        step = np.empty((3, p))
+        cost = 0.0
+        # the arrays the equations read, unpacked once
+        H, noise, ref, dist, Y, U = plant.H, signals.noise, signals.ref, signals.dist, record.Y, record.U
+        u_lo, u_hi, u0 = plant.u_lo, plant.u_hi, signals.u0
+        W_P, W_I, W_D = learning.W_P, learning.W_I, learning.W_D
+        div, cost_limit = limits.divergence, limits.cost
+        for k in range(N):
+            status = measure(H, x, noise, k, div, y)
+            if status != EpisodeStatus.OK:
+                return status, k, cost
+            for i in range(q):
+                Y[k, i] = y[i]
+            tracking_error(ref, k, y, e)
+            if k == 0:  # no earlier sample: the first difference is zero
+                for i in range(q):
+                    e_prev[i] = e[i]
+                    if derivative_on_measurement:
+                        y_prev[i] = y[i]
+            if k >= k_first:
+                integral(e, eI_prev, dt, k == k_first, eI)
+            hold = False
+            if k >= k_on:
+                if derivative_on_measurement:
+                    measurement_difference(y, y_prev, dt, ed)
+                else:
+                    error_difference(e, e_prev, dt, ed)
+                if k > k_on:
+                    cost += stage_cost(e, eI, ed, W_P, W_I, W_D)
+                    if not math.isfinite(cost):
+                        return EpisodeStatus.NON_FINITE, k, cost
+                    if cost > cost_limit:
+                        return EpisodeStatus.COST_LIMIT, k, cost
+                    if learning.enabled:
+                        learn(gains, learning, e, eI, ed, e_prev, eI_prev, ed_prev, step)
+                clipped = control_law(law, gains, e, eI, ed, x, u)
+                hold = clipped and law.anti_windup
+            else:
+                for a in range(p):
+                    u[a] = u0[a]
+            status, at_range = actuate(u, dist, k, u_lo, u_hi, div, U)
+            if status != EpisodeStatus.OK:
+                return status, k, cost
+            if at_range and k >= k_on:
+                hold = True  # the actuator saturated: no windup either
+            if hold:  # conditional integration: hold e_I while the input is clipped
+                for i in range(q):
+                    eI[i] = 0.0 if k == k_first else eI_prev[i]
+            advance(plant.dynamics, x, u, dt, x_next)
+            for i in range(n):
+                x[i] = x_next[i]
+            for i in range(q):
+                if derivative_on_measurement:
+                    y_prev[i] = y[i]
+                e_prev[i] = e[i]
+                eI_prev[i] = eI[i]
+                ed_prev[i] = ed[i]
+        return EpisodeStatus.OK, N, cost
+
+    return run_episode
+
+
+def _source_key(kind: type) -> int:
+    """Hash of every file compiled into the loop for dynamics ``kind``."""
+    digest = hashlib.sha256()
+    for path in sorted(_ENGINE_DIR.glob("*.py")) + [Path(step_source(kind))]:
+        digest.update(path.name.encode())
+        digest.update(path.read_bytes())
+    return int(digest.hexdigest()[:15], 16)
+
+
+_LOOPS: dict[tuple[type, Conventions], Any] = {}
+_LOOPS_LOCK = threading.Lock()
+
+
+_DEFAULT = Conventions()
+
+
+def compiled_loop(kind: type, conventions: Conventions = _DEFAULT) -> Any:
+    """The numba dispatcher of the loop for dynamics class ``kind`` (made once per process;
+    numba compiles it on its first call, or loads it from the disk cache)."""
+    key = (kind, conventions)
+    loop = _LOOPS.get(key)
+    if loop is None:
+        with _LOOPS_LOCK:
+            loop = _LOOPS.get(key)
+            if loop is None:
+                loop = _LOOPS[key] = _compile_loop(_source_key(kind), conventions)
+    return loop
+
+
+def run_episode(
+    plant: PlantArrays,
+    signals: Signals,
+    law: ControlLaw,
+    learning: Learning,
+    conventions: Conventions,
+    limits: Limits,
+    gains: WorkingGains,
+    record: Record,
+) -> tuple[EpisodeStatus, int, float]:
+    """Run one episode; with ``learning.enabled`` update ``gains`` in place (eqs. 27-31).
+
+    Fills ``record.Y``/``record.U`` with the measured outputs and applied inputs (the input
+    includes the disturbance and is clipped to the actuator's range) and returns
+    ``(status, k_end, cost)``: ``k_end`` valid rows (N when OK) and the episode cost
+    Σ (C_P + C_I + C_D) over the control window (eqs. 23-25, at every t_{n+1} once control
+    is on).
+    """
+    loop = compiled_loop(type(plant.dynamics), conventions)
+    status, k_end, cost = loop(plant, signals, law, learning, limits, gains, record)
+    return EpisodeStatus(status), int(k_end), float(cost)
