@@ -28,7 +28,6 @@ from numba import njit
 from pidlab.core.engine.arguments import EpisodeStatus
 
 
-
 @njit(inline="always")
 def measure(H, x, noise, k, limit, y):  # pragma: no cover
     """y ← H x + noise(t_k); NON_FINITE or OUTPUT_LIMIT when the loop has blown up, else OK."""
