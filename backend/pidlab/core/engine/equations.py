@@ -1,6 +1,6 @@
 """The paper's equations, one compiled helper per group, inlined into the loop.
 
-Notation of PAPER.md: e = d − y, e_I the integral and e_d the difference of the error,
+Notation of docs/paper.md: e = d − y, e_I the integral and e_d the difference of the error,
 W_P, W_I, W_D diagonal weights (here their (q,) diagonals), Ĵ the estimated Jacobian,
 η the learning rate; the loop is at sample t_{n+1} and ``*_prev`` hold t_n.
 

@@ -5,7 +5,7 @@
     A3 dh3/dt = −a3 √(2g h3) + (1 − γ2) k2 v2
     A4 dh4/dt = −a4 √(2g h4) + (1 − γ1) k1 v1
 
-(PAPER.md §8; levels h [cm], pump voltages v [V]). The engine holds the pumps over a
+(docs/paper.md §8; levels h [cm], pump voltages v [V]). The engine holds the pumps over a
 sample and calls :func:`step`; ``QuadrupleTank.kernel_model`` builds the parameters.
 """
 
