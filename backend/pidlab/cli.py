@@ -16,7 +16,9 @@ from pidlab.core import jobs
 from pidlab.core.errors import PidlabError
 from pidlab.encoding import dumps, loads
 
-KINDS = tuple(RUN_KINDS)
+#: sweep and robustness run on Dask (pidlab.service.grid), validated by the core
+GRID_KINDS = ("sweep", "robustness")
+KINDS = (*RUN_KINDS, *GRID_KINDS)
 
 
 def _serve(args: argparse.Namespace) -> int:
@@ -53,6 +55,10 @@ def run_spec(spec: dict[str, Any], progress: Any = None) -> dict[str, Any]:
     kind = spec.get("kind")
     if kind not in KINDS:
         raise PidlabError(f"must be one of {', '.join(KINDS)}", ("kind",))
+    if kind in GRID_KINDS:  # on Dask: an embedded cluster or PIDLAB_DASK_SCHEDULER
+        from pidlab.service.grid import run_blocking
+
+        return run_blocking(spec, progress)
     # The same models as the API's, so a mistake gets the same located message.
     body = validate(RUN_KINDS[kind], {k: v for k, v in spec.items() if k != "kind"})
     if isinstance(body, ProbeRequest):
@@ -113,7 +119,8 @@ def build_parser() -> argparse.ArgumentParser:
                        choices=["critical", "error", "warning", "info", "debug"])
     serve.set_defaults(func=_serve)
     run = sub.add_parser("run", help="run one probe, simulation or session offline")
-    run.add_argument("spec", help='JSON file {"kind": "probe" | "simulation" | "session", ...body}')
+    run.add_argument("spec", help='JSON file {"kind": "probe" | "simulation" | "session" | "sweep" | '
+                     '"robustness", ...body}')
     run.add_argument("--out", help="write the result here instead of stdout")
     run.set_defaults(func=_run)
     return parser

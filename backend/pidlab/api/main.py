@@ -30,6 +30,7 @@ from pidlab.api.routes import (
     sessions,
     simulations,
     stream,
+    sweeps,
     vendor,
 )
 from pidlab.core import jobs
@@ -86,6 +87,7 @@ def create_app(settings: Settings | None = None) -> FastAPI:
         threading.Thread(target=_warm_up, name="pidlab-warmup", daemon=True).start()
         yield
         await run_in_threadpool(manager.shutdown)
+        await run_in_threadpool(sweeps.shutdown, app)
         store.close()
 
     app = FastAPI(
@@ -109,6 +111,7 @@ def create_app(settings: Settings | None = None) -> FastAPI:
     for module in (health, plants, probes, simulations, boundary, convergence, sessions, stream,
                    access, analysis, vendor):
         app.include_router(module.router)
+    sweeps.install(app)  # sweeps and robustness on the Dask cluster
 
     @app.api_route("/api/{path:path}", methods=["GET", "POST", "PUT", "PATCH", "DELETE"],
                    include_in_schema=False)

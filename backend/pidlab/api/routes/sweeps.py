@@ -1,0 +1,366 @@
+"""``/api/sweeps`` and ``/api/robustness``: grid jobs on the Dask cluster, progress, export.
+
+``POST`` validates the whole job (a bad axis is a 422 naming it) and answers 202 with its id;
+the points run on the cluster (``pidlab.service.grid``). ``GET`` is the document so far
+(status, rows), ``POST .../stop`` cancels and keeps what ran, ``DELETE`` cancels and forgets,
+``GET .../export`` downloads the table (CSV; Parquet when pyarrow is installed; JSON), and
+``WS .../stream`` sends one ``{"type": "point", ...}`` frame per finished point and then
+``{"type": "end", ...}``. Jobs are kept in memory only.
+"""
+
+from __future__ import annotations
+
+import asyncio
+import contextlib
+import csv
+import io
+from typing import Annotated, Any, Literal
+
+from fastapi import APIRouter, FastAPI, Query, WebSocket
+from pydantic import BaseModel, ConfigDict, Field
+from starlette.concurrency import run_in_threadpool
+from starlette.requests import Request
+from starlette.responses import Response
+from starlette.websockets import WebSocketDisconnect
+
+from pidlab.api.deps import CoreDep, IdentityDep
+from pidlab.api.errors import problem
+from pidlab.api.middleware import IDENTITY_SCOPE_KEY
+from pidlab.api.present import iso
+from pidlab.api.responses import JSONResponse, RawJSONResponse, download
+from pidlab.api.routes.stream import (
+    CLOSE_FORBIDDEN_ORIGIN,
+    CLOSE_NOT_FOUND,
+    CLOSE_UNAUTHORIZED,
+    origin_allowed,
+)
+from pidlab.core import robustness, sweep
+from pidlab.encoding import dumps
+from pidlab.service.cluster import Cluster
+from pidlab.service.grid import GridJob, GridManager, robustness_work, sweep_work
+from pidlab.service.hub import SubscriberDropped
+from pidlab.service.identity import Identity
+from pidlab.service.settings import Settings
+
+router = APIRouter(tags=["sweeps"])
+
+#: Frames a stream reader may lag behind (a point frame is ~1 kB).
+STREAM_SLACK = 20_000
+
+
+class GridProblem(BaseModel):
+    """A refusal that is not about one field."""
+
+    detail: str
+
+
+class SweepRequest(BaseModel):
+    """``POST /api/sweeps``: a session body and the axes to vary in it."""
+
+    model_config = ConfigDict(extra="forbid", allow_inf_nan=False, json_schema_extra={"examples": [{
+        "base": {"plant": "catamaran", "jacobian": [[8.3e-5, 6.3e-5], [-2.9e-4, 3.69e-4]]},
+        "axes": [{"path": "eta", "logspace": [0.1, 3, 10]},
+                 {"path": "weights.W_P.1", "logspace": [100, 50000, 10]}],
+    }]})
+
+    kind: Literal["sweep"] | None = None
+    base: dict[str, Any] = Field(description="a POST /api/sessions body")
+    axes: list[dict[str, Any]] = Field(
+        max_length=sweep.MAX_AXES,
+        description='each {"path": "eta" | "weights.W_P.1" | ..., and one of "values": [...], '
+                    '"logspace": [lo, hi, n], "linspace": [lo, hi, n]}')
+    seed: Annotated[int, Field(strict=True, ge=0)] | None = None
+
+
+class RobustnessRequest(BaseModel):
+    """``POST /api/robustness``: fixed controllers on perturbed copies of a linear plant."""
+
+    model_config = ConfigDict(extra="forbid", allow_inf_nan=False, json_schema_extra={"examples": [{
+        "plant": "catamaran", "controllers": [{"name": "LQR", "type": "lqr"}],
+        "uncertainty": {"A": 0.1, "B": 0.1}, "samples": 200, "seed": 0,
+    }]})
+
+    kind: Literal["robustness"] | None = None
+    plant: str | dict[str, Any]
+    controllers: list[dict[str, Any]] = Field(max_length=robustness.MAX_CONTROLLERS)
+    uncertainty: dict[str, float] | None = None
+    scenarios: list[dict[str, Any] | None] | None = Field(default=None,
+                                                          max_length=robustness.MAX_SCENARIOS)
+    samples: Annotated[int, Field(strict=True, ge=1, le=robustness.MAX_SAMPLES)] = 100
+    seed: Annotated[int, Field(strict=True, ge=0)] | None = None
+
+
+class JobCreated(BaseModel):
+    id: str
+    status: str
+    n_units: int
+
+
+# -- wiring --------------------------------------------------------------------------
+def install(app: FastAPI) -> None:
+    """Create the job manager (the cluster starts on the first job) and add the routes."""
+    app.state.grid = GridManager(Cluster.from_env())
+    app.include_router(router)
+
+
+def shutdown(app: FastAPI) -> None:
+    """Cancel the jobs and close the cluster (called from the app's lifespan)."""
+    grid: GridManager | None = getattr(app.state, "grid", None)
+    if grid is not None:
+        grid.shutdown()
+
+
+def _grid(app: Any) -> GridManager:
+    grid: GridManager = app.state.grid
+    return grid
+
+
+def _body(model: BaseModel) -> dict[str, Any]:
+    return model.model_dump(exclude_none=True, exclude={"kind"})
+
+
+_ERRORS: dict[int | str, dict[str, Any]] = {404: {"model": GridProblem}, 403: {"model": GridProblem}}
+_KIND_NAME = {"sweep": "sweep", "robustness": "robustness study"}
+
+
+def _document(job: GridJob, identity: Identity) -> bytes:
+    doc = job.document()
+    doc.update(created_at=iso(job.created_at), updated_at=iso(job.updated_at),
+               mine=job.owner == identity.id, n_tasks=job.n_tasks, batch=job.batch)
+    return dumps(doc)
+
+
+async def _create(request: Request, kind: str, body: dict[str, Any], identity: Identity,
+                  core: CoreDep) -> Response:
+    grid = _grid(request.app)
+
+    def prepare() -> GridJob:
+        work = sweep_work(sweep.plan(body)) if kind == "sweep" else \
+            robustness_work(robustness.plan(body))
+        return grid.submit(work, owner=identity.id)
+
+    job = await core(prepare)
+    return JSONResponse({"id": job.id, "status": "queued", "n_units": job.work.n_units},
+                        status_code=202)
+
+
+async def _get(request: Request, kind: str, job_id: str, identity: Identity) -> Response:
+    job = _grid(request.app).get(job_id, kind)
+    if job is None:
+        return problem(404, f"no {_KIND_NAME[kind]} with this id")
+    return RawJSONResponse(await run_in_threadpool(_document, job, identity))
+
+
+async def _stop(request: Request, kind: str, job_id: str, identity: Identity, forget: bool) -> Response:
+    grid = _grid(request.app)
+    job = grid.get(job_id, kind)
+    if job is None:
+        return problem(404, f"no {_KIND_NAME[kind]} with this id")
+    if job.owner != identity.id and not identity.instructor:
+        return problem(403, f"only the person who started this {_KIND_NAME[kind]} (or an "
+                            "instructor) may stop or delete it")
+    if forget:
+        await run_in_threadpool(grid.delete, job_id)
+        return Response(status_code=204)
+    await run_in_threadpool(grid.cancel, job_id)
+    return RawJSONResponse(await run_in_threadpool(_document, job, identity))
+
+
+def table(job: GridJob) -> tuple[list[str], list[list[Any]]]:
+    """The job's rows as a flat table (columns, rows), ordered by point."""
+    doc = job.document()
+    rows = doc["rows"]
+    if job.work.kind == "sweep":
+        plan = job.work.plan
+        return sweep.columns(plan), [sweep.flat_row(plan, r) for r in rows]
+    outputs, inputs = doc["outputs"], doc["inputs"]
+    cols = ["controller", "scenario", "sample", "status", "stable", "spectral_radius",
+            *(f"iae[{o}]" for o in outputs), *(f"max_abs_u[{u}]" for u in inputs)]
+    flat = []
+    for r in rows:
+        iae = r["iae"] or [None] * len(outputs)
+        mau = r["max_abs_u"] or [None] * len(inputs)
+        flat.append([r["controller"], r["scenario"], r["sample"], r["status"], r["stable"],
+                     r["spectral_radius"], *iae, *mau])
+    return cols, flat
+
+
+def _csv(cols: list[str], rows: list[list[Any]]) -> str:
+    out = io.StringIO()
+    writer = csv.writer(out, lineterminator="\n")
+    writer.writerow(cols)
+    for row in rows:
+        writer.writerow(["" if v is None else repr(v) if isinstance(v, float) else v for v in row])
+    return out.getvalue()
+
+
+def _parquet(cols: list[str], rows: list[list[Any]]) -> bytes:
+    import pyarrow as pa
+    import pyarrow.parquet as pq
+
+    data = {c: [r[i] for r in rows] for i, c in enumerate(cols)}
+    sink = io.BytesIO()
+    pq.write_table(pa.table(data), sink)
+    return sink.getvalue()
+
+
+def _has_pyarrow() -> bool:
+    try:
+        import pyarrow.parquet  # noqa: F401
+    except ImportError:
+        return False
+    return True
+
+
+async def _export(request: Request, kind: str, job_id: str, identity: Identity, fmt: str) -> Response:
+    job = _grid(request.app).get(job_id, kind)
+    if job is None:
+        return problem(404, f"no {_KIND_NAME[kind]} with this id")
+    stem = f"pidlab-{kind}-{job_id[:8]}"
+    if fmt == "json":
+        return download(await run_in_threadpool(_document, job, identity), f"{stem}.json",
+                        "application/json")
+    if fmt == "parquet" and not _has_pyarrow():
+        return problem(409, "Parquet export needs pyarrow installed on the server; use format=csv")
+    cols, rows = await run_in_threadpool(table, job)
+    if fmt == "parquet":
+        return download(await run_in_threadpool(_parquet, cols, rows), f"{stem}.parquet",
+                        "application/vnd.apache.parquet")
+    return download(_csv(cols, rows), f"{stem}.csv", "text/csv; charset=utf-8")
+
+
+async def _stream(websocket: WebSocket, kind: str, job_id: str) -> None:
+    settings: Settings = websocket.app.state.settings
+    if not origin_allowed(websocket.headers, settings):
+        await websocket.close(code=CLOSE_FORBIDDEN_ORIGIN, reason="cross-site origin refused")
+        return
+    identity: Identity = websocket.scope[IDENTITY_SCOPE_KEY]
+    await websocket.accept()
+    if not identity.authorized:
+        await websocket.close(code=CLOSE_UNAUTHORIZED, reason="this server needs the access code")
+        return
+    job = _grid(websocket.app).get(job_id, kind)
+    if job is None:
+        await websocket.close(code=CLOSE_NOT_FOUND, reason=f"no {_KIND_NAME[kind]} with this id")
+        return
+    _, backlog, sub = job.hub.subscribe(STREAM_SLACK)
+
+    async def gone() -> None:
+        while (await websocket.receive())["type"] != "websocket.disconnect":
+            pass
+
+    watcher = asyncio.ensure_future(gone())
+    try:
+        for text in backlog:
+            await websocket.send_text(text)
+            await asyncio.sleep(0)
+        while True:
+            getter = asyncio.ensure_future(sub.next())
+            done, _ = await asyncio.wait({getter, watcher}, return_when=asyncio.FIRST_COMPLETED)
+            if getter not in done:
+                getter.cancel()
+                return
+            text, is_end = getter.result()
+            await websocket.send_text(text)
+            await asyncio.sleep(0)
+            if is_end:
+                await websocket.close()
+                return
+    except (WebSocketDisconnect, RuntimeError):
+        pass
+    except SubscriberDropped:
+        with contextlib.suppress(Exception):
+            await websocket.close(code=1013, reason="too slow: reconnect, or read GET instead")
+    finally:
+        job.hub.unsubscribe(sub)
+        watcher.cancel()
+        with contextlib.suppress(BaseException):
+            await watcher
+
+
+# -- routes --------------------------------------------------------------------------
+Fmt = Annotated[Literal["csv", "parquet", "json"], Query(description="parquet needs pyarrow")]
+_EXPORT: dict[int | str, dict[str, Any]] = {200: {"description": "the table as an attachment",
+                 "content": {"text/csv": {}, "application/vnd.apache.parquet": {},
+                             "application/json": {}}},
+           404: {"model": GridProblem}, 409: {"model": GridProblem}}
+
+
+@router.post("/api/sweeps", status_code=202, response_model=JobCreated,
+             responses={429: {"model": GridProblem}})
+async def create_sweep(body: SweepRequest, request: Request, identity: IdentityDep,
+                       core: CoreDep) -> Response:
+    """Start a sweep: one learning session per grid point, on the cluster."""
+    return await _create(request, "sweep", _body(body), identity, core)
+
+
+@router.get("/api/sweeps/{sweep_id}", responses={404: {"model": GridProblem}})
+async def get_sweep(sweep_id: str, request: Request, identity: IdentityDep) -> Response:
+    """The sweep so far: status, points done, one row per finished point."""
+    return await _get(request, "sweep", sweep_id, identity)
+
+
+@router.post("/api/sweeps/{sweep_id}/stop", responses=_ERRORS)
+async def stop_sweep(sweep_id: str, request: Request, identity: IdentityDep) -> Response:
+    """Cancel the outstanding points; the finished ones are kept."""
+    return await _stop(request, "sweep", sweep_id, identity, forget=False)
+
+
+@router.delete("/api/sweeps/{sweep_id}", status_code=204, response_class=Response,
+               responses=_ERRORS)
+async def delete_sweep(sweep_id: str, request: Request, identity: IdentityDep) -> Response:
+    """Cancel the sweep and forget it."""
+    return await _stop(request, "sweep", sweep_id, identity, forget=True)
+
+
+@router.get("/api/sweeps/{sweep_id}/export", response_class=Response, responses=_EXPORT)
+async def export_sweep(sweep_id: str, request: Request, identity: IdentityDep,
+                       format: Fmt = "csv") -> Response:
+    """The table: one row per point, one column per axis, metric, channel and gain entry."""
+    return await _export(request, "sweep", sweep_id, identity, format)
+
+
+@router.websocket("/api/sweeps/{sweep_id}/stream")
+async def stream_sweep(websocket: WebSocket, sweep_id: str) -> None:
+    """Points so far, then each as it finishes, then ``end``."""
+    await _stream(websocket, "sweep", sweep_id)
+
+
+@router.post("/api/robustness", status_code=202, response_model=JobCreated,
+             responses={429: {"model": GridProblem}})
+async def create_robustness(body: RobustnessRequest, request: Request, identity: IdentityDep,
+                            core: CoreDep) -> Response:
+    """Start a robustness Monte Carlo on the cluster."""
+    return await _create(request, "robustness", _body(body), identity, core)
+
+
+@router.get("/api/robustness/{study_id}", responses={404: {"model": GridProblem}})
+async def get_robustness(study_id: str, request: Request, identity: IdentityDep) -> Response:
+    """The study so far: rows per (controller, scenario, sample) and per-controller summaries."""
+    return await _get(request, "robustness", study_id, identity)
+
+
+@router.post("/api/robustness/{study_id}/stop", responses=_ERRORS)
+async def stop_robustness(study_id: str, request: Request, identity: IdentityDep) -> Response:
+    """Cancel the outstanding samples; the finished ones are kept."""
+    return await _stop(request, "robustness", study_id, identity, forget=False)
+
+
+@router.delete("/api/robustness/{study_id}", status_code=204, response_class=Response,
+               responses=_ERRORS)
+async def delete_robustness(study_id: str, request: Request, identity: IdentityDep) -> Response:
+    """Cancel the study and forget it."""
+    return await _stop(request, "robustness", study_id, identity, forget=True)
+
+
+@router.get("/api/robustness/{study_id}/export", response_class=Response, responses=_EXPORT)
+async def export_robustness(study_id: str, request: Request, identity: IdentityDep,
+                            format: Fmt = "csv") -> Response:
+    """The table: one row per controller, scenario and sample."""
+    return await _export(request, "robustness", study_id, identity, format)
+
+
+@router.websocket("/api/robustness/{study_id}/stream")
+async def stream_robustness(websocket: WebSocket, study_id: str) -> None:
+    """Rows so far, then each sample's rows as they finish, then ``end``."""
+    await _stream(websocket, "robustness", study_id)
