@@ -397,6 +397,8 @@ def document(sweep: SweepPlan, rows: Sequence[dict[str, Any]], *, status: str,
         "done": len(ordered),
         "axes": [a.to_dict() for a in sweep.axes],
         "shape": list(sweep.shape),
+        "outputs": [sig.name for sig in sweep.plant.outputs],
+        "inputs": [sig.name for sig in sweep.plant.inputs],
         "request": sweep.to_dict(),
         "rows": ordered,
     }
