@@ -30,6 +30,37 @@ services:
       # PIDLAB_MAX_QUEUED: "100"
       # PIDLAB_MAX_PER_USER: "3"
       # PIDLAB_RATE: "20"
+      # Sweeps and robustness studies run on Dask: an embedded local cluster (one worker
+      # process per core) unless this names a scheduler, e.g. the "dask" profile below:
+      #   PIDLAB_DASK_SCHEDULER=tcp://dask-scheduler:8786 docker compose --profile dask up -d
+      PIDLAB_DASK_SCHEDULER: ${PIDLAB_DASK_SCHEDULER:-}
+      # PIDLAB_MAX_SWEEP_POINTS: "20000"   # grid points one person may have outstanding
+
+  # -- optional: a Dask cluster from the same image (docker compose --profile dask ...) --
+  dask-scheduler:
+    image: pidlab:latest
+    profiles: [dask]
+    restart: unless-stopped
+    read_only: true
+    tmpfs:
+      - /tmp
+      - /data
+    command: ["dask", "scheduler", "--host", "0.0.0.0", "--port", "8786", "--no-dashboard"]
+
+  dask-worker:
+    image: pidlab:latest
+    profiles: [dask]
+    restart: unless-stopped
+    read_only: true
+    tmpfs:
+      - /tmp
+      - /data
+    depends_on: [dask-scheduler]
+    # one single-threaded worker per replica (the Python glue of a session holds the GIL)
+    command: ["dask", "worker", "tcp://dask-scheduler:8786", "--nthreads", "1",
+              "--no-dashboard", "--local-directory", "/tmp/dask"]
+    deploy:
+      replicas: ${PIDLAB_DASK_WORKERS:-2}
 
 volumes:
   pidlab-data:

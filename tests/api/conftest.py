@@ -11,6 +11,7 @@ import pytest
 
 from pidlab.service.settings import Settings
 
+from .dask_support import dask_cluster  # noqa: F401  (one session-wide Dask cluster)
 from .support import LiveServer, ServerProcess, ThreadServer
 
 

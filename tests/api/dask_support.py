@@ -55,8 +55,11 @@ class DaskProcesses:
     def wait_for_workers(self, n: int, seconds: float = 120) -> None:
         from distributed import Client
 
+        from pidlab.service.cluster import _warm
+
         with Client(self.address, timeout=seconds, set_as_default=False) as client:
             client.wait_for_workers(n, timeout=seconds)
+            client.run(_warm)  # numba kernels loaded before the first test's points
 
     def stop(self) -> None:
         for proc in [*self.workers, self.scheduler]:

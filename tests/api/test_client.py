@@ -14,7 +14,7 @@ import pytest
 from pidlab.client import AsyncClient, Client, EndFrame, EpisodeFrame, PidlabClientError, PointFrame
 from pidlab.core import jobs
 
-from .dask_support import DaskProcesses, dask_cluster  # noqa: F401  (fixture)
+from .dask_support import DaskProcesses
 from .support import LiveServer
 
 pytestmark = pytest.mark.slow
@@ -28,7 +28,7 @@ def example(name: str) -> dict[str, Any]:
 
 
 @pytest.fixture
-def live(serve: Callable[..., LiveServer], dask_cluster: DaskProcesses,  # noqa: F811
+def live(serve: Callable[..., LiveServer], dask_cluster: DaskProcesses,
          monkeypatch: pytest.MonkeyPatch) -> LiveServer:
     monkeypatch.setenv("PIDLAB_DASK_SCHEDULER", dask_cluster.address)
     return serve(access_code="lab-code")

@@ -12,7 +12,7 @@ from pidlab.core import sweep
 from pidlab.service.cluster import Cluster, batch_size
 from pidlab.service.grid import GridManager, sweep_work
 
-from .dask_support import DaskProcesses, dask_cluster  # noqa: F401  (fixture)
+from .dask_support import DaskProcesses
 from .support import deadline_loop
 
 pytestmark = pytest.mark.slow
@@ -31,12 +31,12 @@ def serial_rows(plan: sweep.SweepPlan) -> list[dict[str, Any]]:
     return sweep.run_points(sweep.batch_specs(plan, range(plan.n_points)))
 
 
-def test_killed_worker_loses_no_point(dask_cluster: DaskProcesses) -> None:  # noqa: F811
+def test_killed_worker_loses_no_point(dask_cluster: DaskProcesses) -> None:
     extra = dask_cluster.workers[1]
     cluster = Cluster(dask_cluster.address)
     manager = GridManager(cluster)
     try:
-        plan = sweep.plan(paper_spec(5, 6))
+        plan = sweep.plan(paper_spec(5, 6, episodes=20))
         job = manager.submit(sweep_work(plan), owner="test")
         client = cluster.client()
         victim = None
@@ -62,7 +62,7 @@ def test_killed_worker_loses_no_point(dask_cluster: DaskProcesses) -> None:  # n
         manager.shutdown()
 
 
-def test_cancel_stops_outstanding_tasks(dask_cluster: DaskProcesses) -> None:  # noqa: F811
+def test_cancel_stops_outstanding_tasks(dask_cluster: DaskProcesses) -> None:
     cluster = Cluster(dask_cluster.address)
     manager = GridManager(cluster)
     try:

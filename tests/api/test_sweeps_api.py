@@ -14,7 +14,7 @@ from websockets.sync.client import connect
 
 from pidlab.core import jobs
 
-from .dask_support import DaskProcesses, dask_cluster  # noqa: F401  (fixture)
+from .dask_support import DaskProcesses
 from .support import LiveServer, deadline_loop
 
 pytestmark = pytest.mark.slow
@@ -30,7 +30,7 @@ def base(episodes: int = 10) -> dict[str, Any]:
 
 
 @pytest.fixture
-def live(serve: Callable[..., LiveServer], dask_cluster: DaskProcesses,  # noqa: F811
+def live(serve: Callable[..., LiveServer], dask_cluster: DaskProcesses,
          monkeypatch: pytest.MonkeyPatch) -> LiveServer:
     monkeypatch.setenv("PIDLAB_DASK_SCHEDULER", dask_cluster.address)
     monkeypatch.setenv("PIDLAB_MAX_SWEEP_POINTS", "40")

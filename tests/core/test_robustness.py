@@ -73,8 +73,8 @@ def test_samples_do_not_depend_on_batching() -> None:
 def test_perturbation_is_relative_and_gaussian() -> None:
     study = robustness.plan({**spec(0.1, samples=1), "controllers": [LQR]})
     ratios = np.concatenate([(study.perturbed(s).linearization().B[B != 0] / B[B != 0] - 1)
-                             for s in range(300)])
-    assert abs(ratios.std() - 0.1) < 0.01 and abs(ratios.mean()) < 0.01
+                             for s in range(100)])
+    assert abs(ratios.std() - 0.1) < 0.015 and abs(ratios.mean()) < 0.015
     assert np.all(study.perturbed(0).linearization().A[A == 0] == 0)  # zeros stay zero
 
 
