@@ -57,11 +57,10 @@ class GridProblem(BaseModel):
 class SweepRequest(BaseModel):
     """``POST /api/sweeps``: a session body and the axes to vary in it."""
 
-    model_config = ConfigDict(extra="forbid", allow_inf_nan=False, json_schema_extra={"examples": [{
-        "base": {"plant": "catamaran", "jacobian": [[8.3e-5, 6.3e-5], [-2.9e-4, 3.69e-4]]},
-        "axes": [{"path": "eta", "logspace": [0.1, 3, 10]},
-                 {"path": "weights.W_P.1", "logspace": [100, 50000, 10]}],
-    }]})
+    # No schema example on purpose: a fuzzer sending a valid example would start real jobs.
+    # E.g. {"base": {"plant": "catamaran"}, "axes": [{"path": "eta", "logspace": [0.1, 3, 10]},
+    #       {"path": "weights.W_P.1", "logspace": [100, 50000, 10]}]}
+    model_config = ConfigDict(extra="forbid", allow_inf_nan=False)
 
     kind: Literal["sweep"] | None = None
     base: dict[str, Any] = Field(description="a POST /api/sessions body")
@@ -75,10 +74,9 @@ class SweepRequest(BaseModel):
 class RobustnessRequest(BaseModel):
     """``POST /api/robustness``: fixed controllers on perturbed copies of a linear plant."""
 
-    model_config = ConfigDict(extra="forbid", allow_inf_nan=False, json_schema_extra={"examples": [{
-        "plant": "catamaran", "controllers": [{"name": "LQR", "type": "lqr"}],
-        "uncertainty": {"A": 0.1, "B": 0.1}, "samples": 200, "seed": 0,
-    }]})
+    # E.g. {"plant": "catamaran", "controllers": [{"name": "LQR", "type": "lqr"}],
+    #       "uncertainty": {"A": 0.1, "B": 0.1}, "samples": 200, "seed": 0}
+    model_config = ConfigDict(extra="forbid", allow_inf_nan=False)
 
     kind: Literal["robustness"] | None = None
     plant: str | dict[str, Any]
