@@ -6,6 +6,7 @@ loopback against a server process, and checks what the server answered, never ho
 
 from __future__ import annotations
 
+import re
 import socket
 from collections.abc import Callable
 from html.parser import HTMLParser
@@ -94,6 +95,7 @@ def test_behind_a_trusted_proxy_each_client_has_its_own_bucket(serve: Serve) -> 
                     for i in range(PER_ADDRESS + 1)]
     assert statuses[-1] == 429
     with _client(server, headers={"X-Forwarded-For": "10.0.0.7"}) as classmate:
+        assert classmate.post("/api/access", json={"code": "otter-24"}).status_code == 401
         assert classmate.post("/api/access", json={"code": CODE}).status_code == 204
         assert classmate.get("/api/plants").status_code == 200
     # a client claiming a forwarded address through the proxy is still the address the
@@ -107,7 +109,7 @@ def test_behind_a_trusted_proxy_each_client_has_its_own_bucket(serve: Serve) -> 
 def test_no_identity_before_the_code(serve: Serve) -> None:
     server = serve(access_code=CODE)
     with _client(server) as visitor:
-        for path in ("/", "/api/me", "/api/plants", "/vendor/plotly.min.js", "/api/health"):
+        for path in ("/", "/api/me", "/api/plants", "/vendor/README.md", "/api/health"):
             r = visitor.get(path)
             assert "pidlab_id" not in _cookie_names(r), path
         r = visitor.post("/api/access", json={"code": CODE})
@@ -119,10 +121,14 @@ def test_no_identity_before_the_code(serve: Serve) -> None:
 def test_vendor_script_is_never_cached_with_an_identity_cookie(serve: Serve) -> None:
     server = serve()  # no code: identities are handed out, but only by the API
     with _client(server) as visitor:
-        r = visitor.get("/vendor/plotly.min.js")
-        assert r.status_code == 200 and "public" in r.headers["cache-control"]
-        assert "set-cookie" not in r.headers
-        assert "set-cookie" not in visitor.get("/").headers
+        page = visitor.get("/")
+        assert "set-cookie" not in page.headers
+        scripts = re.findall(r'<script src="(/vendor/[^"]+)"', page.text)
+        assert scripts, "the page loads no vendored script"
+        for src in scripts:
+            r = visitor.get(src)
+            assert r.status_code == 200 and "public" in r.headers["cache-control"]
+            assert "set-cookie" not in r.headers
         assert _cookie_names(visitor.get("/api/me")) == ["pidlab_id"]
 
 
@@ -228,7 +234,7 @@ def test_security_headers_on_every_response(serve: Serve) -> None:
     with _client(server) as c:
         page = c.get("/")
         for r in (page, c.get("/api/health"), c.get("/api/plants"), c.get("/js/app.js"),
-                  c.get("/vendor/plotly.min.js"), c.get("/no-such-file"),
+                  c.get("/vendor/README.md"), c.get("/no-such-file"),
                   c.post("/api/access", json={"code": "x"})):
             assert r.headers["x-content-type-options"] == "nosniff", r.url
             assert r.headers["referrer-policy"] in ("same-origin", "strict-origin",
