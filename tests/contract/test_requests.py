@@ -41,7 +41,8 @@ def test_the_schema_carries_the_limits():
     props = schema["properties"]
     episodes = next(n for n in _walk(props["max_episodes"]) if "maximum" in n)
     assert episodes["maximum"] == limits.MAX_EPISODES
-    assert "PlainValidator" not in str(schema) and "function" not in str(schema)
+    text = str(schema).replace("transfer-function", "transfer-model")  # a plant type's name
+    assert "PlainValidator" not in text and "function" not in text
 
 
 def test_unions_are_assembled_from_the_registries():

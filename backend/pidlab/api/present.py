@@ -33,8 +33,8 @@ def plant_label(spec: Any) -> str:
     if isinstance(spec, str):
         return spec
     if isinstance(spec, dict):
-        if spec.get("type") == "state-space":
-            return "state-space"
+        if spec.get("type") in ("state-space", "transfer-function"):
+            return str(spec["type"])
         return str(spec.get("id", "unknown"))
     return "unknown"
 

@@ -8,6 +8,12 @@ from __future__ import annotations
 
 #: States of a custom state-space model.
 MAX_STATES = 50
+#: Degree of a transfer-function element's numerator or denominator.
+MAX_TF_ORDER = 20
+#: Delay of a transfer-function element, in samples (each sample is one shift-register state).
+MAX_DELAY_SAMPLES = MAX_STATES
+#: States of a transfer-function plant's realization before it is reduced to a minimal one.
+MAX_UNREDUCED_STATES = 4 * MAX_STATES
 #: Inputs or outputs of any plant (and so rows/columns of gains, weights, Jacobians).
 MAX_SIGNALS = 10
 #: Episodes of one learning session.

@@ -6,13 +6,15 @@ from typing import TYPE_CHECKING, Annotated, Any, Literal
 
 from pydantic import Field
 
-from pidlab.contract.limits import MAX_ID, MAX_PARAMS, MAX_TEXT
+from pidlab.contract.limits import MAX_ID, MAX_PARAMS, MAX_SIGNALS, MAX_TEXT, MAX_TF_ORDER
 from pidlab.contract.types import (
     ContractModel,
     FiniteFloat,
     InputMatrix,
     Name,
     Names,
+    NonNegative,
+    Numbers,
     OutputMatrix,
     Positive,
     StateMatrix,
@@ -66,28 +68,68 @@ class StateSpaceSpec(ContractModel):
     name: Name | None = None
 
 
+if TYPE_CHECKING:
+    Coefficients = list[float]
+    TfMatrix = list[list[list[float]]]
+    DelayMatrix = list[list[float]]
+else:
+    #: A polynomial's coefficients, highest power of s first (``[16.7, 1]`` is 16.7 s + 1).
+    Coefficients = Annotated[Numbers(MAX_TF_ORDER + 1), Field(min_length=1)]
+    TfMatrix = Annotated[list[Annotated[list[Coefficients], Field(max_length=MAX_SIGNALS)]],
+                         Field(max_length=MAX_SIGNALS)]
+    DelayMatrix = Annotated[list[Annotated[list[NonNegative], Field(max_length=MAX_SIGNALS)]],
+                            Field(max_length=MAX_SIGNALS)]
+
+
+class TransferFunctionSpec(ContractModel):
+    """A continuous transfer-function matrix with dead times, as engineers write it:
+    element (i, j) is ``num[i][j](s) / den[i][j](s) · exp(−delay[i][j]·s)`` from input j to
+    output i (coefficients highest power first, delays and ``dt`` in ``time_unit``)."""
+
+    type: Literal["transfer-function"]
+    num: TfMatrix
+    den: TfMatrix
+    delay: DelayMatrix | None = None
+    time_unit: Literal["s", "min"] = "s"
+    dt: Positive
+    input_names: Names | None = None
+    output_names: Names | None = None
+    name: Name | None = None
+
+
+#: The ``type`` of each model plant and its contract model (the union's members).
+MODEL_KINDS: dict[str, type[ContractModel]] = {
+    "state-space": StateSpaceSpec, "transfer-function": TransferFunctionSpec}
+
+
 def _plant_kind(value: Any) -> str | None:
     if isinstance(value, str):
         return "plant-id"
     if isinstance(value, dict):
-        return "state-space-model" if value.get("type") == "state-space" else "plant-with-params"
-    if isinstance(value, (PlantRef, StateSpaceSpec)):
-        return "state-space-model" if isinstance(value, StateSpaceSpec) else "plant-with-params"
+        kind = value.get("type")
+        return f"{kind}-model" if kind in MODEL_KINDS else "plant-with-params"
+    if isinstance(value, PlantRef):
+        return "plant-with-params"
+    for kind, model in MODEL_KINDS.items():
+        if isinstance(value, model):
+            return f"{kind}-model"
     return None
 
 
 if TYPE_CHECKING:
-    PlantSpec = str | PlantRef | StateSpaceSpec
+    PlantSpec = str | PlantRef | StateSpaceSpec | TransferFunctionSpec
 else:
     PlantSpec = tagged_union(
-        {"plant-id": PlantId, "plant-with-params": PlantRef, "state-space-model": StateSpaceSpec},
+        {"plant-id": PlantId, "plant-with-params": PlantRef,
+         **{f"{kind}-model": model for kind, model in MODEL_KINDS.items()}},
         _plant_kind, error_type="plant",
-        message="must be a catalog id such as 'catamaran', {\"id\": ..., \"params\": {...}}, or "
-                "{\"type\": \"state-space\", \"A\", \"B\", \"C\", \"dt\", ...}")
+        message="must be a catalog id such as 'catamaran', {\"id\": ..., \"params\": {...}}, "
+                "{\"type\": \"state-space\", \"A\", \"B\", \"C\", \"dt\", ...} or "
+                "{\"type\": \"transfer-function\", \"num\", \"den\", \"delay\", \"dt\", ...}")
 
 
-def plant_label(spec: str | PlantRef | StateSpaceSpec) -> str:
-    """The plant's id for listings: a catalog id, or ``state-space`` for a custom model."""
+def plant_label(spec: str | PlantRef | StateSpaceSpec | TransferFunctionSpec) -> str:
+    """The plant's id for listings: a catalog id, or the model's type for a custom model."""
     if isinstance(spec, str):
         return spec
-    return "state-space" if isinstance(spec, StateSpaceSpec) else spec.id
+    return spec.id if isinstance(spec, PlantRef) else spec.type

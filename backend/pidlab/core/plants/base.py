@@ -91,6 +91,8 @@ class Plant(ABC):
     outputs: tuple[Signal, ...]
     states: tuple[Signal, ...]
     dt: float
+    #: The unit of ``dt``, of times in requests and of delays ("s" or "min").
+    time_unit: str = "s"
     linear: bool
     #: |y| or |u| beyond this means the loop has blown up (in the plant's units).
     divergence_limit: float = 1e6
@@ -159,6 +161,7 @@ class Plant(ABC):
             "states": [s.to_dict() for s in self.states],
             "n_states": self.n_states,
             "dt": self.dt,
+            "time_unit": self.time_unit,
             "linear": self.linear,
             "input_limits": self.input_limits(),
             "parameters": [dict(p) for p in self.parameters],

@@ -9,12 +9,13 @@ from typing import Any
 from pydantic import TypeAdapter
 
 from pidlab.contract.messages import validate_as
-from pidlab.contract.plants import PlantSpec, StateSpaceSpec
+from pidlab.contract.plants import PlantSpec, StateSpaceSpec, TransferFunctionSpec
 from pidlab.core.errors import ParameterError, UnknownPlantError
 from pidlab.core.plants.base import Plant
 from pidlab.core.plants.catamaran import Catamaran
 from pidlab.core.plants.quadruple_tank import QuadrupleTank
 from pidlab.core.plants.state_space import StateSpacePlant
+from pidlab.core.plants.transfer_function import TransferFunctionPlant
 
 _FACTORIES: dict[str, Callable[[dict[str, Any]], Plant]] = {
     "catamaran": lambda params: Catamaran(),
@@ -57,6 +58,8 @@ def resolve(spec: PlantSpec | dict[str, Any]) -> Plant:
         return get_plant(checked)
     if isinstance(checked, StateSpaceSpec):
         return StateSpacePlant(checked)
+    if isinstance(checked, TransferFunctionSpec):
+        return TransferFunctionPlant(checked)
     try:
         return get_plant(checked.id, checked.params)
     except UnknownPlantError as err:
