@@ -13,7 +13,7 @@ from typing import TYPE_CHECKING, Annotated, Any, Literal
 
 from pydantic import ConfigDict, Field
 
-from pidlab.contract.limits import MAX_EPISODES, MAX_PATIENCE, MAX_REPEATS
+from pidlab.contract.limits import MAX_EPISODES, MAX_PATIENCE, MAX_REPEATS, MAX_SAMPLES
 from pidlab.contract.plants import PlantRef, PlantSpec, StateSpaceSpec
 from pidlab.contract.types import (
     ContractModel,
@@ -91,6 +91,21 @@ else:
         message="must be a q×p matrix (outputs × inputs, a list of rows) or the string 'probe'")
 
 
+def _horizon_kind(value: Any) -> str | None:
+    if isinstance(value, int) and not isinstance(value, bool):
+        return "horizon-samples"
+    return "horizon-auto" if value == "auto" else None
+
+
+if TYPE_CHECKING:
+    HorizonSpec = int | Literal["auto"]
+else:
+    HorizonSpec = tagged_union(
+        {"horizon-samples": Annotated[int, Field(strict=True, ge=1, le=MAX_SAMPLES)],
+         "horizon-auto": Literal["auto"]}, _horizon_kind,
+        error_type="horizon", message="must be a whole number of samples (≥ 1) or 'auto'")
+
+
 class ScenarioSpec(ContractModel):
     """One episode's conditions; every field falls back to the plant's default scenario."""
 
@@ -117,6 +132,10 @@ class ProbeFields(ContractModel):
     method: Literal["one-step", "least-squares"] | None = None
     repeats: Annotated[int, Field(strict=True, ge=1, le=MAX_REPEATS)] | None = None
     noise_std: NonNegativeOutputs | None = None
+    horizon: HorizonSpec | None = Field(
+        default=None, description="read the response h samples after each pulse (Ĵ_h, the "
+        "h-th Markov parameter of a linear plant; default 1, the paper's one-step Jacobian), "
+        "or \"auto\": per input–output pair the first sample above the noise floor")
     seed: Seed | None = None
 
 

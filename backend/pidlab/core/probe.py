@@ -18,6 +18,10 @@ from pidlab.core.scenario import Scenario
 from pidlab.core.shapes import vector
 from pidlab.core.simulate import simulate
 
+#: "auto" horizon: a response counts once it exceeds this many standard deviations of the
+#: difference of two noisy samples (√2·σ for measurement noise σ).
+NOISE_FLOOR_SIGMAS = 5.0
+
 #: Smallest probe step relative to the operating point: below it the plant's own drift
 #: and rounding swamp the one-sample response.
 MIN_STEP = 1e-6
@@ -40,11 +44,17 @@ class ProbePlan:
     repeats: int = 1
     noise_std: np.ndarray | None = None
     seed: int = 0
+    #: Samples after the pulse at which the response is read (Ĵ_h), or "auto".
+    horizon: int | str = 1
 
 
 @dataclass
 class ProbeResult:
-    """Estimated Jacobian Ĵ (q, p) and the experiment behind it."""
+    """Estimated Jacobian Ĵ (q, p) and the experiment behind it.
+
+    ``horizon`` (q, p) is the sample h_ij after the pulse at which pair (i, j) was read:
+    Ĵ_h[i, j] ≈ ∂y_i(t + h_ij Δt)/∂u_j(t), the h-th Markov parameter for a linear plant.
+    """
 
     jacobian: np.ndarray
     y0: np.ndarray
@@ -54,6 +64,7 @@ class ProbeResult:
     u: np.ndarray
     y: np.ndarray
     pulse_times: np.ndarray
+    horizon: np.ndarray | None = None
 
     @property
     def relative_error(self) -> float | None:
@@ -71,6 +82,7 @@ class ProbeResult:
             "true_jacobian": self.true_jacobian,
             "relative_error": self.relative_error,
             "pulse_times": self.pulse_times,
+            "horizon": self.horizon,
             "trace": {"t": self.t, "u": self.u, "y": self.y},
         }
 
@@ -117,8 +129,39 @@ def make_plan(plant: Plant, spec: ProbeFields | dict[str, Any] | None) -> ProbeP
     duration = settle_time + repeats * p * spacing
     if duration / plant.dt > MAX_SAMPLES:
         raise ParameterError(f"the probe is too long: at most {MAX_SAMPLES} samples", ("spacing",))
+    horizon = d.get("horizon", 1) if given.horizon is None else given.horizon
+    window = int(round(spacing / plant.dt))
+    if isinstance(horizon, int) and horizon > window:
+        raise ParameterError(
+            f"horizon {horizon} is beyond the probe's window of {window} samples (spacing / dt): "
+            f"use at most {window}, or a longer spacing", ("horizon",))
     return ProbePlan(u0, delta_u, settle_time, spacing, given.method or "one-step", repeats,
-                     noise_std, given.seed or 0)
+                     noise_std, given.seed or 0, horizon)
+
+
+def markov_parameter(plant: Plant, u0: np.ndarray, h: int) -> np.ndarray:
+    """H Φ^{h−1} Γ of the (linearised) discrete model, (q, p)."""
+    phi, gamma = plant.discrete_model(u0)
+    return np.asarray(plant.kernel_model().H @ np.linalg.matrix_power(phi, h - 1) @ gamma,
+                      dtype=float)
+
+
+def _auto_horizon(y: np.ndarray, k_pulse: np.ndarray, p: int, window: int, floor: np.ndarray
+                  ) -> np.ndarray:
+    """Per pair (i, j), the first sample 1..window after input j's first pulse at which
+    output i departs from its pre-pulse value by more than ``floor[i]``; a pair that never
+    does takes its input's earliest horizon (1 if no output of that input responds)."""
+    q = y.shape[1]
+    h = np.zeros((q, p), dtype=int)
+    for j in range(p):
+        k = int(k_pulse[j])
+        dev = np.abs(y[k + 1:k + window + 1] - y[k])  # (window, q)
+        for i in range(q):
+            above = np.nonzero(dev[:, i] > floor[i])[0]
+            h[i, j] = int(above[0]) + 1 if above.size else 0
+        found = h[:, j][h[:, j] > 0]
+        h[h[:, j] == 0, j] = int(found.min()) if found.size else 1
+    return h
 
 
 def run_probe(plant: Plant, plan: ProbePlan) -> ProbeResult:
@@ -144,15 +187,28 @@ def run_probe(plant: Plant, plan: ProbePlan) -> ProbeResult:
         raise ParameterError(f"the probe experiment blew up: {traj.reason}; use smaller delta_u",
                              ("delta_u",))
     y = traj.y
-    dy = y[k_pulse + 1] - y[k_pulse]  # (n_pulses, q)
-    du = pulses[k_pulse]  # (n_pulses, p)
     # A response at the level of rounding error says nothing about the plant.
     floor = 1e-9 * max(1.0, float(np.abs(y).max()))
+    if plan.horizon == 1:
+        hor = np.ones((q, p), dtype=int)
+        dy = y[k_pulse + 1] - y[k_pulse]  # (n_pulses, q)
+    else:
+        if plan.horizon == "auto":
+            noise = plan.noise_std if plan.noise_std is not None else np.zeros(q)
+            hor = _auto_horizon(y, k_pulse, p, int(round(plan.spacing / dt)),
+                                np.maximum(floor, NOISE_FLOOR_SIGMAS * np.sqrt(2.0) * noise))
+        else:
+            hor = np.full((q, p), int(plan.horizon))
+        inp = np.arange(n_pulses) % p
+        rows = k_pulse[:, None] + hor.T[inp]  # (n_pulses, q): where pair (i, input) is read
+        dy = y[rows, np.arange(q)[None, :]] - y[k_pulse][:, :]
+    du = pulses[k_pulse]  # (n_pulses, p)
+    within = "within one sample" if plan.horizon == 1 else "within the horizon"
     for j in range(p):
         if np.abs(dy[j::p]).max() < floor:
             raise ParameterError(
                 f"delta_u[{j}] is too small: the outputs' response to it is lost in rounding "
-                "error (or input " f"{j} does not reach any output within one sample)",
+                "error (or input " f"{j} does not reach any output {within})",
                 ("delta_u", j),
             )
     with np.errstate(all="ignore"):
@@ -161,8 +217,14 @@ def run_probe(plant: Plant, plan: ProbePlan) -> ProbeResult:
         else:
             sol, *_ = np.linalg.lstsq(du, dy, rcond=None)  # dy ≈ du @ Jᵀ
             jac = sol.T
-    true_j = plant.exact_jacobian(plan.u0)
+    if plan.horizon == 1:
+        true_j = plant.exact_jacobian(plan.u0)
+        y_after = y[k_pulse[:p] + 1]
+    else:
+        markov = {h: markov_parameter(plant, plan.u0, h) for h in np.unique(hor)}
+        true_j = np.array([[markov[hor[i, j]][i, j] for j in range(p)] for i in range(q)])
+        y_after = y[k_pulse[:p, None] + hor.T, np.arange(q)[None, :]]
     return ProbeResult(
-        jacobian=np.asarray(jac, dtype=float), y0=y[k_pulse[0]], y_after=y[k_pulse[:p] + 1],
-        true_jacobian=true_j, t=traj.t, u=traj.u, y=y, pulse_times=pulse_times,
+        jacobian=np.asarray(jac, dtype=float), y0=y[k_pulse[0]], y_after=y_after,
+        true_jacobian=true_j, t=traj.t, u=traj.u, y=y, pulse_times=pulse_times, horizon=hor,
     )
