@@ -172,3 +172,9 @@ def test_minutes_appear_in_messages():
     err = _error({**WOOD_BERRY, "delay": [[1.0, 3.0], [7.0, 3.5]]})
     assert err.loc == ("delay", 1, 1)
     assert "3.5 min" in err.msg and "dt = 1 min" in err.msg and "0.5 min" in err.msg
+
+
+def test_a_type_that_is_not_a_string_is_a_located_422():
+    with pytest.raises(PidlabError) as info:
+        resolve({"type": {}, "num": [], "den": [], "dt": 0.05})
+    assert info.value.loc  # refused by the contract, not a crash

@@ -107,7 +107,8 @@ def _plant_kind(value: Any) -> str | None:
         return "plant-id"
     if isinstance(value, dict):
         kind = value.get("type")
-        return f"{kind}-model" if kind in MODEL_KINDS else "plant-with-params"
+        return f"{kind}-model" if isinstance(kind, str) and kind in MODEL_KINDS else (
+            "plant-with-params")
     if isinstance(value, PlantRef):
         return "plant-with-params"
     for kind, model in MODEL_KINDS.items():
