@@ -33,7 +33,7 @@ from pidlab.contract.limits import MAX_DELAY_SAMPLES, MAX_STATES, MAX_UNREDUCED_
 from pidlab.contract.messages import validate
 from pidlab.contract.plants import TransferFunctionSpec
 from pidlab.core.errors import ParameterError
-from pidlab.core.plants.base import KIND_LINEAR, KernelModel, LinearModel, Plant, Signal
+from pidlab.core.plants.base import KernelModel, LinearModel, Plant, Signal
 from pidlab.core.plants.state_space import MAX_ENTRY
 
 #: A delay within this many samples (relative) of a whole number counts as whole.
@@ -182,7 +182,7 @@ class TransferFunctionPlant(Plant):
 
     def kernel_model(self) -> KernelModel:
         phi, gamma = self._discrete
-        return KernelModel(KIND_LINEAR, phi, gamma, self._h)
+        return KernelModel.linear(phi, gamma, self._h)
 
     def steady_state(self, u0: np.ndarray) -> np.ndarray:
         phi, gamma = self._discrete
