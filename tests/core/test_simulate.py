@@ -9,15 +9,18 @@ from numpy.testing import assert_allclose
 
 from pidlab.core import jobs
 from pidlab.core.controllers import make_controller
+from pidlab.core.errors import PidlabError
+from pidlab.core.learning import Learner, StopRule
 from pidlab.core.plants import catalog
 from pidlab.core.scenario import make_scenario
-from pidlab.core.simulate import decimation, simulate
+from pidlab.core.simulate import LearningLaw, decimation, simulate
 
 from .reference import (
     CAT_A,
     CAT_B,
     CAT_C,
     CAT_DT,
+    J_EQ33,
     KD_EQ40,
     KP_EQ40,
     Q_EQ35,
@@ -171,3 +174,72 @@ def test_frames_are_decimated_single_precision_and_full_runs_are_not():
     idx = decimation(1501, 300)
     assert_allclose(frame["y"], full["y"][idx], rtol=1e-6, atol=1e-9)
     assert np.asarray(result["y"]).dtype == np.float64
+
+
+# -- conventions (docs/paper.md §10): simulate's options ------------------------------------
+
+def _pid_setup(control_start=5.0):
+    plant = catalog.get_plant("catamaran")
+    scenario = make_scenario(plant, {"control_start": control_start, "reference": [0.05, -0.02]})
+    pid = make_controller(plant, {"type": "pid", "Kp": (KP_EQ40 / 4).tolist(),
+                                  "Ki": [[2.0, -1.0], [1.0, 3.0]], "Kd": (KD_EQ40 / 4).tolist()})
+    law = LearningLaw(J_EQ33, np.array([100.0, 5000.0]), np.array([50.0, 500.0]),
+                      np.array([100.0, 1.0]), 1.0)
+    return plant, scenario, pid, law
+
+
+def test_default_conventions_are_the_historical_ones_bit_for_bit():
+    plant, scenario, pid, law = _pid_setup()
+    implicit = simulate(plant, scenario, pid, law, learn=True)
+    explicit = simulate(plant, scenario, pid, law, learn=True, integral_start="control_start",
+                        derivative="error")
+    assert np.array_equal(implicit.y, explicit.y) and np.array_equal(implicit.u, explicit.u)
+    assert implicit.cost == explicit.cost
+    assert np.array_equal(implicit.gains.Ki, explicit.gains.Ki)
+
+
+def test_integral_from_t0_equals_control_start_when_control_starts_at_t0():
+    # docs/paper.md §10: "With control_start = 0 both agree."
+    plant, scenario, pid, law = _pid_setup(control_start=0.0)
+    a = simulate(plant, scenario, pid, law, learn=True)
+    b = simulate(plant, scenario, pid, law, learn=True, integral_start="t0")
+    assert np.array_equal(a.y, b.y) and a.cost == b.cost
+    c = simulate(plant, _pid_setup()[1], pid, law, learn=True, integral_start="t0")
+    assert abs(c.cost - simulate(plant, _pid_setup()[1], pid, law, learn=True).cost) > 1e-6
+
+
+def test_derivative_on_the_measurement_equals_the_error_one_for_a_constant_reference():
+    # e = d − y with d constant: Δe = −Δy, so the two derivatives agree to rounding.
+    plant, scenario, pid, law = _pid_setup()
+    a = simulate(plant, scenario, pid, law, learn=True)
+    b = simulate(plant, scenario, pid, law, learn=True, derivative="measurement")
+    assert_allclose(b.y, a.y, rtol=1e-11, atol=1e-14)
+    assert_allclose(b.cost, a.cost, rtol=1e-11)
+
+
+def test_simulate_leaves_the_callers_gains_alone_and_returns_the_learned_ones():
+    plant, scenario, pid, law = _pid_setup()
+    before = pid.gains.copy()
+    traj = simulate(plant, scenario, pid, law, gains=pid.gains, learn=True)
+    for name in ("Kp", "Ki", "Kd"):
+        assert np.array_equal(getattr(pid.gains, name), getattr(before, name))
+    assert np.abs(traj.gains.Kp - before.Kp).max() > 1e-6
+
+
+@pytest.mark.parametrize(("option", "value"), [("integral_start", "t1"), ("derivative", "output")])
+def test_an_unknown_convention_is_refused_naming_the_option(option, value):
+    plant, scenario, pid, law = _pid_setup()
+    with pytest.raises(PidlabError) as err:
+        simulate(plant, scenario, pid, law, **{option: value})
+    assert err.value.loc == (option,)
+
+
+def test_the_learner_runs_its_episodes_with_its_conventions():
+    plant, scenario, pid, law = _pid_setup()
+    learner = Learner(plant, scenario, pid, law, StopRule(max_episodes=2), integral_start="t0")
+    records = list(learner)
+    first = simulate(plant, scenario, pid, law, learn=True, integral_start="t0")
+    second = simulate(plant, scenario, pid, law, gains=first.gains, learn=True,
+                      integral_start="t0")
+    assert [r.cost for r in records] == [first.cost, second.cost]
+    assert np.array_equal(records[-1].gains.Kd, second.gains.Kd)

@@ -49,7 +49,7 @@ from pidlab.core.engine.equations import (
 _ENGINE_DIR = Path(__file__).resolve().parent
 
 
-def _compile_loop(source_key: int, conventions: Conventions) -> Any:
+def _compile_loop(kind: type, source_key: int, conventions: Conventions) -> Any:
     """The episode loop for one set of conventions, as a fresh numba dispatcher.
 
     The conventions are compile-time constants of the loop (numba freezes closure
@@ -63,7 +63,6 @@ def _compile_loop(source_key: int, conventions: Conventions) -> Any:
     integral_from_t0 = conventions.integral_from_t0
     derivative_on_measurement = conventions.derivative_on_measurement
 
-    @njit(cache=True, nogil=True)
     def run_episode(plant, signals, law, learning, limits, gains, record):  # pragma: no cover - compiled
         source_key  # noqa: B018 - referenced so that numba's cache key includes it
         N, q = signals.ref.shape
@@ -142,7 +141,11 @@ def _compile_loop(source_key: int, conventions: Conventions) -> Any:
                 ed_prev[i] = ed[i]
         return EpisodeStatus.OK, N, cost
 
-    return run_episode
+    # One cache index per kind of dynamics: an index holds the signatures of every entry,
+    # so a kind defined in a module another process cannot import must not share one.
+    tag = "".join(ch if ch.isalnum() else "_" for ch in f"{kind.__module__}_{kind.__qualname__}")
+    run_episode.__qualname__ = f"run_episode_for_{tag}"
+    return njit(cache=True, nogil=True)(run_episode)
 
 
 def _source_key(kind: type) -> int:
@@ -170,7 +173,7 @@ def compiled_loop(kind: type, conventions: Conventions = _DEFAULT) -> Any:
         with _LOOPS_LOCK:
             loop = _LOOPS.get(key)
             if loop is None:
-                loop = _LOOPS[key] = _compile_loop(_source_key(kind), conventions)
+                loop = _LOOPS[key] = _compile_loop(kind, _source_key(kind), conventions)
     return loop
 
 
