@@ -14,7 +14,9 @@ diverges sooner). In one run it measures
 Each Dask figure is from ``submit`` to the last row back, on a cluster already started and
 warmed (start-up is printed separately: it is paid once per server, not per sweep). It
 prints points per second, the speed-up over the serial loop and the parallel efficiency
-(speed-up / workers), and checks that every path returned the same rows. Goals on this
+(speed-up / workers), the CPU seconds the workers spent (against the serial loop's: on a
+machine shared with other work, wall-clock efficiency measures the neighbours, CPU time
+measures pidlab's overhead), and checks that every path returned the same rows. Goals on this
 2-core machine: efficiency ≥ 80 % on 2 workers and the whole sweep < 10 s.
 """
 
@@ -44,20 +46,34 @@ def spec(n_eta: int, n_wp: int) -> dict[str, Any]:
                                    {"path": "weights.W_P.1", "logspace": [100.0, 50000.0, n_wp]}]}
 
 
-def serial(plan: sweep.SweepPlan) -> tuple[float, list[dict[str, Any]]]:
-    t0 = time.perf_counter()
+def _cpu_seconds() -> float:
+    """CPU time (user + system) of the calling process so far."""
+    import resource
+
+    usage = resource.getrusage(resource.RUSAGE_SELF)
+    return usage.ru_utime + usage.ru_stime
+
+
+def serial(plan: sweep.SweepPlan) -> tuple[float, float, list[dict[str, Any]]]:
+    t0, c0 = time.perf_counter(), _cpu_seconds()
     rows = sweep.run_points(sweep.batch_specs(plan, range(plan.n_points)))
-    return time.perf_counter() - t0, rows
+    return time.perf_counter() - t0, _cpu_seconds() - c0, rows
 
 
-def on_dask(cluster: Cluster, plan: sweep.SweepPlan) -> tuple[float, list[dict[str, Any]], int]:
+def on_dask(cluster: Cluster, plan: sweep.SweepPlan
+            ) -> tuple[float, float, list[dict[str, Any]], int]:
+    """Wall time, CPU seconds the workers spent, rows, tasks."""
     manager = GridManager(cluster, max_points_per_owner=plan.n_points)
+    client = cluster.client()
+    before = client.run(_cpu_seconds)
     t0 = time.perf_counter()
     job = manager.submit(sweep_work(plan), owner="bench")
     job.ended.wait()
     elapsed = time.perf_counter() - t0
+    after = client.run(_cpu_seconds)
     assert job.status == "finished", job.reason
-    return elapsed, job.document()["rows"], job.n_tasks
+    cpu = sum(after[w] - before.get(w, 0.0) for w in after)
+    return elapsed, cpu, job.document()["rows"], job.n_tasks
 
 
 def start_processes(n_workers: int, log_dir: Path) -> tuple[str, list[subprocess.Popen[bytes]]]:
@@ -92,26 +108,28 @@ def main() -> None:
     print(f"sweep: {args.eta} η × {args.wp} W_P[1] = {n} points of the paper session "
           f"(machine: {os.cpu_count()} cores; load average {os.getloadavg()[0]:.1f})")
     jobs.warmup()
-    t_serial, reference = serial(plan)
+    t_serial, cpu_serial, reference = serial(plan)
     results: list[tuple[str, int, float, int]] = []
 
-    def report(name: str, workers: int, elapsed: float, tasks: int) -> None:
+    def report(name: str, workers: int, elapsed: float, cpu: float, tasks: int) -> None:
         speedup = t_serial / elapsed
         print(f"  {name:<34} {elapsed:7.2f} s  {n / elapsed:7.1f} points/s  speed-up {speedup:4.2f}×"
-              f"  efficiency {100 * speedup / workers:5.1f} %  ({tasks} tasks)")
+              f"  efficiency {100 * speedup / workers:5.1f} %  worker CPU {cpu:6.2f} s "
+              f"({100 * cpu_serial / cpu:5.1f} % of it is the serial work; {tasks} tasks)")
         results.append((name, workers, elapsed, tasks))
 
-    print(f"  {'serial core loop (baseline)':<34} {t_serial:7.2f} s  {n / t_serial:7.1f} points/s")
+    print(f"  {'serial core loop (baseline)':<34} {t_serial:7.2f} s  {n / t_serial:7.1f} points/s"
+          f"  CPU {cpu_serial:6.2f} s")
     for workers in (1, 2):
         cluster = Cluster(n_workers=workers)
         t0 = time.perf_counter()
         cluster.client()
         startup = time.perf_counter() - t0
-        elapsed, rows, tasks = on_dask(cluster, plan)
+        elapsed, cpu, rows, tasks = on_dask(cluster, plan)
         assert rows == reference, "the Dask rows differ from the serial ones"
         print(f"  (LocalCluster of {workers}: started and warmed in {startup:.1f} s)")
         report(f"LocalCluster, {workers} worker process{'es' if workers > 1 else ''}", workers,
-               elapsed, tasks)
+               elapsed, cpu, tasks)
         cluster.close()
     address, procs = start_processes(2, Path(args.log_dir))
     try:
@@ -122,9 +140,9 @@ def main() -> None:
         client.run(_warm)
         print(f"  (dask scheduler + 2 dask worker processes: up and warmed in "
               f"{time.perf_counter() - t0:.1f} s)")
-        elapsed, rows, tasks = on_dask(cluster, plan)
+        elapsed, cpu, rows, tasks = on_dask(cluster, plan)
         assert rows == reference, "the cluster's rows differ from the serial ones"
-        report("dask-scheduler + 2 dask-worker", 2, elapsed, tasks)
+        report("dask-scheduler + 2 dask-worker", 2, elapsed, cpu, tasks)
         cluster.close()
     finally:
         for p in reversed(procs):

@@ -94,3 +94,16 @@ def test_batches_keep_scheduling_overhead_small() -> None:
     assert batch_size(40, 2) == 3
     assert batch_size(1, 8) == 1
     assert sweep.grid_indices(7, 3) == [[0, 1, 2], [3, 4, 5], [6]]
+
+
+def test_pidlab_run_sweep_uses_the_named_cluster(dask_cluster: DaskProcesses,
+                                                 monkeypatch: pytest.MonkeyPatch) -> None:
+    from pidlab.cli import run_spec
+
+    monkeypatch.setenv("PIDLAB_DASK_SCHEDULER", dask_cluster.address)
+    spec = {"kind": "sweep", **paper_spec(2, 2, episodes=5)}
+    lines: list[str] = []
+    doc = run_spec(spec, progress=lines.append)
+    assert doc["status"] == "finished" and doc["done"] == 4
+    assert doc["rows"] == serial_rows(sweep.plan(spec))
+    assert lines and lines[-1].startswith("finished")
