@@ -59,6 +59,7 @@ RUN --mount=type=secret,id=ca,required=false \
 COPY pyproject.toml README.md /src/
 COPY backend /src/backend
 COPY frontend /src/frontend
+COPY examples /src/examples
 RUN --mount=type=secret,id=ca,required=false \
     set -eu; \
     if [ -f /run/secrets/ca ]; then export PIP_CERT=/run/secrets/ca; fi; \

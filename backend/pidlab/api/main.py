@@ -26,6 +26,7 @@ from pidlab.api.routes import (
     convergence,
     health,
     plants,
+    presets,
     probes,
     sessions,
     simulations,
@@ -109,7 +110,7 @@ def create_app(settings: Settings | None = None) -> FastAPI:
     app.add_middleware(GateMiddleware, gate=gate)
     app.add_middleware(GZipMiddleware, minimum_size=1024, compresslevel=6)
     for module in (health, plants, probes, simulations, boundary, convergence, sessions, stream,
-                   access, analysis, vendor):
+                   access, analysis, vendor, presets):
         app.include_router(module.router)
     sweeps.install(app)  # sweeps and robustness on the Dask cluster
 
