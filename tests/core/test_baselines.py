@@ -156,3 +156,40 @@ def test_default_weights_come_from_the_plant():
     tank = resolve("quadruple-tank")
     q, r = baselines.default_weights(tank)
     assert_allclose(q, np.diag([10.0, 10.0, 1.0, 1.0]))
+
+
+def test_lqi_and_a_designed_lqr_are_controllers_the_engine_runs():
+    """Registered types: simulations and session baselines take them, and documents round-trip."""
+    from pidlab.core import jobs
+    from pidlab.core.controllers import make_controller
+
+    plant = get_plant("catamaran")
+    for spec in ({"type": "lqi"}, {"type": "lqr", "design": "discrete"}):
+        first = make_controller(plant, spec)
+        again = make_controller(plant, first.to_dict())
+        assert again.to_dict() == first.to_dict()
+        assert_allclose(again.K, first.K, rtol=0, atol=0)
+    disc = make_controller(plant, {"type": "lqr", "design": "discrete"})
+    k_d, _, _ = control.dlqr(PHI, GAMMA, Q_EQ35, R_EQ35)
+    assert_allclose(disc.K, k_d, rtol=1e-6)
+    # LQI under a constant input disturbance: the outputs return to the reference
+    res = jobs.run_simulation({"plant": "catamaran", "controller": {"type": "lqi"}, "scenario": {
+        "duration": 30.0, "control_start": 0.0, "reference": [0.05, 0.0],
+        "disturbance": {"type": "step", "time": 5.0, "amplitude": [2.0, -1.0]}}})
+    assert res["status"] == "ok"
+    assert_allclose(np.asarray(res["y"])[-1], [0.05, 0.0], atol=1e-4)
+    run = jobs.prepare_session({"plant": "catamaran", "max_episodes": 1,
+                                "baseline": {"type": "lqr", "design": "discrete"}})
+    for _ in run:
+        pass
+    assert run.outcome()["comparison"]["baseline"]["stable"] is True
+
+
+def test_a_designed_lqr_unstable_once_sampled_is_said_in_its_document():
+    from pidlab.core.controllers import make_controller
+
+    plant = resolve(_fast_double_integrator())
+    ctrl = make_controller(plant, {"type": "lqr", "design": "continuous",
+                                   "Q": [[1e4, 0.0], [0.0, 1.0]], "R": [[1e-2]]})
+    doc = ctrl.to_dict()
+    assert doc["design"] == "continuous" and "unstable once sampled" in doc["notes"][0]

@@ -1,7 +1,8 @@
 """Request and response models of ``POST /api/analysis``.
 
-Its controller union adds ``lqi`` and ``lqg`` and ``design`` to ``lqr`` (the contract's
-tagged unions register their tags, so the 422 renderer leaves them out of locations).
+Its controller union is the registry's (none, pid, lqr with ``design``, lqi) plus ``lqg``,
+which the engine does not run yet (the contract's tagged unions register their tags, so
+the 422 renderer leaves them out of locations).
 """
 
 from __future__ import annotations
@@ -15,31 +16,11 @@ from pidlab.contract.requests import ScenarioSpec
 from pidlab.contract.responses import ResponseModel
 from pidlab.contract.types import (
     ContractModel,
-    OutputMatrix,
     SignalMatrix,
     StateMatrix,
     tagged_union,
 )
 from pidlab.core.controllers import TYPES, ControllerSpec
-
-
-class LqrDesign(ControllerSpec):
-    """LQR: a given K, or K designed from Q and R (``design``: continuous or discrete)."""
-
-    type: Literal["lqr"]
-    K: OutputMatrix | None = None
-    Q: StateMatrix | None = None
-    R: SignalMatrix | None = None
-    design: Literal["continuous", "discrete"] | None = None
-
-
-class LqiController(ControllerSpec):
-    """LQR with integral action: dlqr of the model augmented with the output-error integrals."""
-
-    type: Literal["lqi"]
-    Q: StateMatrix | None = None
-    Q_I: SignalMatrix | None = Field(default=None, description="outputs × outputs")
-    R: SignalMatrix | None = None
 
 
 class LqgController(ControllerSpec):
@@ -54,8 +35,9 @@ class LqgController(ControllerSpec):
                                     "outputs × outputs")
 
 
-_ANALYSED: dict[str, Any] = {"none": TYPES["none"].Spec, "pid": TYPES["pid"].Spec,
-                             "lqr": LqrDesign, "lqi": LqiController, "lqg": LqgController}
+#: Every controller type the engine runs, plus the LQG (analysed, not yet simulated).
+_ANALYSED: dict[str, Any] = {**{kind: module.Spec for kind, module in TYPES.items()},
+                             "lqg": LqgController}
 
 
 def _kind(value: Any) -> str | None:

@@ -88,8 +88,10 @@ def law_for(plant: Plant, sp: SampledPlant, spec: dict[str, Any] | None,
     if spec.get("u_min") is not None or spec.get("u_max") is not None:
         notes.append("the analysis is of the linear loop: the command limits u_min/u_max "
                      "(and anti-windup) are left out")
-    if kind == "lqi":
+    if kind == "lqi" and spec.get("K_x") is None and spec.get("K_z") is None:
         law = baselines.lqi(plant, sp, spec)
+    elif kind == "lqi":  # given gains: read as the engine runs them
+        law = engine_law(sp, make_controller(plant, spec))
     elif kind == "lqg":
         law = baselines.lqg(plant, sp, spec, noise_std)
     elif kind == "lqr" and spec.get("K") is None:
@@ -99,11 +101,7 @@ def law_for(plant: Plant, sp: SampledPlant, spec: dict[str, Any] | None,
         law = (baselines.lqr(plant, sp, spec) if spec.get("K") is None
                else state_feedback_law(sp, _gain(plant, spec), "lqr", {"K": spec["K"]}))
     else:
-        if kind == "lqr" and spec.get("K") is not None and spec.get("design") is not None:
-            raise ParameterError("design applies to a gain designed from Q and R; a given K is "
-                                 "used as it is", ("design",))
-        engine_spec = {k: v for k, v in spec.items() if k != "design"}
-        ctrl = make_controller(plant, engine_spec)
+        ctrl = make_controller(plant, spec)
         if ctrl.type == "pid":
             law = pid_law(sp, ctrl.gains.Kp, ctrl.gains.Ki, ctrl.gains.Kd)
             law = replace(law, design={"Kp": _mat(ctrl.gains.Kp), "Ki": _mat(ctrl.gains.Ki),

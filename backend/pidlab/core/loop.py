@@ -193,7 +193,7 @@ def engine_law(sp: SampledPlant, ctrl: Any) -> LinearLaw:
     g = ctrl.gains
     law = pid_law(sp, g.Kp, g.Ki, g.Kd)
     design = {"Kp": g.Kp.tolist(), "Ki": g.Ki.tolist(), "Kd": g.Kd.tolist()}
-    if ctrl.type == "lqr":
+    if ctrl.type in ("lqr", "lqi"):  # simulate.STATE_FEEDBACK: x* and u* hold r
         K = np.asarray(ctrl.K, dtype=float)
         fb = state_feedback_law(sp, K)
         kind = "lqr" if not (np.any(g.Kp) or np.any(g.Ki) or np.any(g.Kd)) else "lqr+pid"

@@ -28,6 +28,10 @@ INTEGRAL_STARTS = ("control_start", "t0")
 DERIVATIVES = ("error", "measurement")
 
 
+#: Controller types whose state feedback regulates towards the steady state holding r.
+STATE_FEEDBACK = ("lqr", "lqi")
+
+
 @dataclass(frozen=True)
 class LearningLaw:
     """What the learner needs inside the loop: Ĵ, the diagonal weights and η.
@@ -167,7 +171,7 @@ class Episode:
         km = plant.kernel_model()
         self._ref, self._dist, noise = scenario.signals()
         p, q, n = plant.n_inputs, plant.n_outputs, plant.n_states
-        if controller.type == "lqr":
+        if controller.type in STATE_FEEDBACK:
             x_target, u_base = lqr_target(plant, scenario)
         else:
             x_target, u_base = np.zeros(n), scenario.u0

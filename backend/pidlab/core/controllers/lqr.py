@@ -3,10 +3,11 @@
 from __future__ import annotations
 
 from dataclasses import dataclass, field
-from typing import Any, Literal
+from typing import Annotated, Any, Literal
 
 import control
 import numpy as np
+from pydantic import Field, StringConstraints
 
 from pidlab.contract.types import OutputMatrix, SignalMatrix, StateMatrix
 from pidlab.core.controllers.base import Controller, ControllerSpec, Gains, saturation
@@ -25,6 +26,11 @@ class Spec(ControllerSpec):
     K: OutputMatrix | None = None  # inputs × states
     Q: StateMatrix | None = None
     R: SignalMatrix | None = None
+    design: Literal["continuous", "discrete"] | None = Field(default=None, description=(
+        "continuous: control.lqr of the continuous model, applied through the sample-and-hold "
+        "(the paper's eq. 36); discrete: control.dlqr of the zero-order-hold model"))
+    notes: list[Annotated[str, StringConstraints(max_length=1000)]] | None = Field(
+        default=None, max_length=10, description="what the design said (informational; ignored)")
 
     def given(self) -> bool:
         return any(m is not None for m in (self.K, self.Q, self.R))
@@ -84,11 +90,17 @@ def build(plant: Plant, spec: Spec) -> Lqr:
     """K from the spec, or designed from Q and R (identity when omitted); a spec with none
     of K, Q, R is the plant's reference LQR (its saturation fields still apply)."""
     p, n = plant.n_inputs, plant.n_states
+    if spec.design is not None and spec.K is None:
+        return _designed(plant, spec)
     design = spec if spec.given() else Spec.model_validate(plant.defaults()["lqr"])
     sat = saturation(plant, spec)
     zeros = Gains.zeros(p, plant.n_outputs)
-    if design.K is not None:
-        return Lqr(TYPE, zeros, matrix(design.K, "K", (p, n)), sat)
+    if design.K is not None:  # a given K is used as it is (a design named with it is a label)
+        label = {"design": spec.design, "notes": spec.notes} if spec.design else {}
+        q_given = None if design.Q is None or not spec.design else matrix(design.Q, "Q", (n, n))
+        r_given = None if design.R is None or not spec.design else matrix(design.R, "R", (p, p))
+        return Lqr(TYPE, zeros, matrix(design.K, "K", (p, n)), sat, q_given, r_given,
+                   extra={k: v for k, v in label.items() if v is not None})
     Q = np.eye(n) if design.Q is None else matrix(design.Q, "Q", (n, n))
     R = np.eye(p) if design.R is None else matrix(design.R, "R", (p, p))
     if not _definite(Q, strict=False):
@@ -96,3 +108,18 @@ def build(plant: Plant, spec: Spec) -> Lqr:
     if not _definite(R, strict=True):
         raise ParameterError("R must be symmetric positive definite", ("R",))
     return Lqr(TYPE, zeros, lqr_gain(plant, Q, R), sat, Q, R)
+
+
+def _designed(plant: Plant, spec: Spec) -> Lqr:
+    """An explicit ``design`` (core.baselines.lqr): Q and R default to the plant's LQR
+    weights; a continuous design unstable once sampled says so in ``notes``."""
+    from pidlab.core import baselines  # baselines reads this package: import it when used
+    from pidlab.core.loop import sampled_plant
+
+    law = baselines.lqr(plant, sampled_plant(plant), spec.model_dump(exclude_none=True))
+    info: dict[str, Any] = {"design": law.design["design"]}
+    if law.notes:
+        info["notes"] = list(law.notes)
+    return Lqr(TYPE, Gains.zeros(plant.n_inputs, plant.n_outputs), law.K_x,
+               saturation(plant, spec), np.asarray(law.design["Q"]), np.asarray(law.design["R"]),
+               info)
