@@ -236,7 +236,7 @@ function showJacobianUsed(doc) {
   const err = doc.probe && doc.probe.relative_error;
   const how = probed
     ? `probed by the server for this session${typeof err === "number" ? ` (relative error ${fmt(100 * err, 3)} %)` : ""}`
-    : "as entered";
+    : "as entered in step 3 (typed, pasted or from “Probe Jacobian”)";
   replace(
     host,
     h("div", { class: "jhat-used-block" },
