@@ -4,7 +4,9 @@ Starts a real ``pidlab serve``, then for each run launches Chromium with a fresh
 profile (no HTTP cache, no V8 code cache) and opens ``/``. The time is the page's own
 ``performance.mark("pidlab:ready")`` (set once the plants are loaded and every form is
 filled; the browser tests wait for the same signal as ``html[data-ready=true]``), measured
-from navigation start. Three variants, measured in the same run:
+from navigation start. Plotly loads async (empty plots are drawn by CSS), so the page also
+marks ``pidlab:plotly`` when Plotly has arrived and any waiting plot is drawn; "with plots"
+is the later of the two. Three variants, measured in the same run:
 
 - ``page``:        the page as shipped (the pinned Plotly partial bundle of frontend/vendor);
 - ``page+full``:   the same page with the full Plotly bundle put in its place (from the
@@ -108,6 +110,8 @@ def cold_load(chromium: str, url: str, prepare: Callable[[Page], None], ready_js
             page.goto(url)
             page.wait_for_function(ready_js, timeout=30_000)
             if marks is not None:
+                page.wait_for_function(PAGE_WITH_PLOTS, timeout=30_000)
+                marks.setdefault("with plots", []).append(float(page.evaluate(PAGE_WITH_PLOTS)))
                 for entry in page.evaluate("() => performance.getEntriesByType('mark')"
                                            ".map(m => [m.name, m.startTime])"):
                     marks.setdefault(entry[0], []).append(float(entry[1]))
@@ -117,6 +121,9 @@ def cold_load(chromium: str, url: str, prepare: Callable[[Page], None], ready_js
 
 
 PAGE_READY = "() => performance.getEntriesByName('pidlab:ready')[0]?.startTime"
+PAGE_WITH_PLOTS = ("() => performance.getEntriesByName('pidlab:plotly').length &&"
+                   " Math.max(...['pidlab:ready', 'pidlab:plotly'].map("
+                   "n => performance.getEntriesByName(n)[0]?.startTime ?? NaN))")
 BLANK_READY = "() => window.Plotly && performance.getEntriesByName('plotly:loaded')[0]?.startTime"
 
 
@@ -155,11 +162,12 @@ def main() -> None:
     with serve() as url:
         cold_load(args.chromium, url + "/", as_is, PAGE_READY)  # warm the server, not the browser
         times: dict[str, list[float]] = {name: [] for name, *_ in variants}
-        marks: dict[str, list[float]] = {}
+        page_marks: dict[str, list[float]] = {}
+        full_marks: dict[str, list[float]] = {}
         for _ in range(args.runs):  # interleaved, so drift on a shared machine hits all alike
             for name, path, prepare, ready in variants:
-                times[name].append(cold_load(args.chromium, url + path, prepare, ready,
-                                             marks if name == "page" else None))
+                marks = page_marks if name == "page" else full_marks if name == "page+full" else None
+                times[name].append(cold_load(args.chromium, url + path, prepare, ready, marks))
 
     load = os.getloadavg()[0] if hasattr(os, "getloadavg") else float("nan")
     print(f"cold first load to ready, {args.runs} runs each, fresh Chromium profile per run "
@@ -172,13 +180,20 @@ def main() -> None:
     med = {name: statistics.median(ts) for name, ts in times.items()}
     for name, ts in times.items():
         print(f"  {name:<12} median {med[name]:7.0f} ms   range {min(ts):6.0f}–{max(ts):6.0f} ms")
-    steps = "  ".join(f"{name} {statistics.median(ts):.0f} ms" for name, ts in marks.items())
-    print(f"  page milestones (medians): {steps}")
+    for name, marks in (("page", page_marks), ("page+full", full_marks)):
+        if marks:
+            steps = "  ".join(f"{m} {statistics.median(ts):.0f}" for m, ts in marks.items())
+            print(f"  {name} milestones, medians in ms: {steps}")
     if "page+full" in med:
-        print(f"  full bundle / pinned bundle, page ready: {med['page+full'] / med['page']:.2f}×")
+        with_plots = statistics.median(page_marks["with plots"])
+        plots_ratio = statistics.median(full_marks["with plots"]) / with_plots
+        print(f"  full bundle / pinned bundle, page ready: {med['page+full'] / med['page']:.2f}×;"
+              f" with plots: {plots_ratio:.2f}×")
     print(f"  page / plotly-only baseline: {med['page'] / med['plotly only']:.2f}×")
     verdict = "meets" if med["page"] <= GOAL_MS else "MISSES"
-    print(f"  goal ≤ {GOAL_MS:.0f} ms cold load to ready: {verdict} ({med['page']:.0f} ms)")
+    plots = statistics.median(page_marks["with plots"])
+    print(f"  goal ≤ {GOAL_MS:.0f} ms cold load to ready: {verdict} ({med['page']:.0f} ms;"
+          f" with plots {plots:.0f} ms)")
 
 
 if __name__ == "__main__":

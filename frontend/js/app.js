@@ -2,7 +2,7 @@
 
 import { api } from "./api.js";
 import { $, $$ } from "./dom.js";
-import { retheme, livePlots } from "./plots.js";
+import { retheme, livePlots, plotlyArrived } from "./plots.js";
 import { store } from "./store.js";
 import { showNumbersAsRead } from "./fields.js";
 import { ensureAccess, initIdentity } from "./views/access.js";
@@ -95,6 +95,27 @@ function banner(msg) {
   el.hidden = !msg;
 }
 
+/* ------------------------------------------------------------------ plotly */
+
+/** Plotly loads async: draw the plots that waited for it, or say that it failed. */
+function watchPlotly() {
+  const arrived = () => {
+    performance.mark("pidlab:plotly");
+    document.documentElement.dataset.plotly = "true";
+    plotlyArrived();
+  };
+  if (window.Plotly) {
+    arrived();
+    return;
+  }
+  const tag = document.querySelector("script[data-plotly]");
+  if (tag) tag.addEventListener("load", () => (window.Plotly ? arrived() : null), { once: true });
+  // The load event waits for async scripts: by then Plotly is there or it failed.
+  window.addEventListener("load", () => {
+    if (!window.Plotly) banner("Plotly did not load from /vendor/; plots are unavailable.");
+  }, { once: true });
+}
+
 /* ------------------------------------------------------------------ reopen */
 
 /** Reopen a saved session in the Lab: its plant, its setup, its curves and result. */
@@ -130,7 +151,7 @@ async function main() {
   initTheme();
   initTabs();
   showNumbersAsRead();
-  if (!window.Plotly) banner("Plotly did not load from /vendor/; plots are unavailable.");
+  watchPlotly();
   try {
     await ensureAccess();
   } catch (err) {

@@ -86,16 +86,31 @@ function untab(el) {
 
 /** Each plot element keeps the function that builds its figure, so a theme change can rebuild it. */
 const live = new Map();
+/** Plots asked for before Plotly arrived (it loads async): drawn by `plotlyArrived()`. */
+const waiting = new Map();
+
+/** Draw every plot that was waiting for Plotly; call once it has loaded. */
+export function plotlyArrived() {
+  for (const [el, build] of [...waiting]) {
+    waiting.delete(el);
+    if (el.isConnected) show(el, build);
+  }
+}
 
 /** Draw (or redraw, diffing with Plotly.react) `build(theme) -> {data, layout}` into `el`. */
 export function show(el, build) {
   const fig = build({ ...theme(), width: el.clientWidth });
   if (fig.empty !== undefined) {
     if (live.has(el)) purge(el);
+    waiting.delete(el);
     el.dataset.empty = fig.empty;
     return;
   }
-  if (!P()) return;
+  if (!P()) {
+    waiting.set(el, build);
+    el.dataset.empty = "Loading the plotting library…";
+    return;
+  }
   delete el.dataset.empty;
   if (!live.has(el)) el.addEventListener("plotly_afterplot", () => untab(el));
   live.set(el, build);
@@ -109,6 +124,7 @@ export function show(el, build) {
 /** Free a plot's Plotly state and listeners (call before dropping or reusing its element). */
 export function purge(el) {
   if (!el) return;
+  waiting.delete(el);
   const had = live.delete(el);
   if (P() && (had || el.classList.contains("js-plotly-plot"))) P().purge(el);
 }

@@ -175,8 +175,9 @@ def lab(browser: object, server: Server) -> Iterator[tuple[object, Recorder]]:
 
 
 def wait_ready(page: object, timeout_ms: float = 20_000) -> None:
-    """Wait until the page has loaded the plants and filled its forms."""
+    """Wait until the page has loaded the plants and filled its forms, and Plotly (async) is in."""
     page.wait_for_selector("html[data-ready=true]", state="attached", timeout=timeout_ms)  # type: ignore[attr-defined]
+    page.wait_for_selector("html[data-plotly=true]", state="attached", timeout=timeout_ms)  # type: ignore[attr-defined]
 
 
 def open_lab(page: object, rec: Recorder, timeout_ms: float = 20_000) -> None:
