@@ -97,8 +97,11 @@ function banner(msg) {
 
 /* ------------------------------------------------------------------ plotly */
 
-/** Plotly loads async: draw the plots that waited for it, or say that it failed. */
-function watchPlotly() {
+/**
+ * Run Plotly (preloaded by index.html) once the page is ready, so its parse does not delay the
+ * forms; then draw the plots that waited for it, or say that it failed.
+ */
+function loadPlotly() {
   const arrived = () => {
     performance.mark("pidlab:plotly");
     document.documentElement.dataset.plotly = "true";
@@ -108,12 +111,12 @@ function watchPlotly() {
     arrived();
     return;
   }
-  const tag = document.querySelector("script[data-plotly]");
-  if (tag) tag.addEventListener("load", () => (window.Plotly ? arrived() : null), { once: true });
-  // The load event waits for async scripts: by then Plotly is there or it failed.
-  window.addEventListener("load", () => {
-    if (!window.Plotly) banner("Plotly did not load from /vendor/; plots are unavailable.");
-  }, { once: true });
+  const link = document.querySelector("link[data-plotly]");
+  const script = document.createElement("script");
+  script.src = link ? link.href : "";
+  script.addEventListener("load", () => (window.Plotly ? arrived() : null), { once: true });
+  script.addEventListener("error", () => banner("Plotly did not load from /vendor/; plots are unavailable."), { once: true });
+  document.head.append(script);
 }
 
 /* ------------------------------------------------------------------ reopen */
@@ -151,7 +154,6 @@ async function main() {
   initTheme();
   initTabs();
   showNumbersAsRead();
-  watchPlotly();
   try {
     await ensureAccess();
   } catch (err) {
@@ -177,6 +179,7 @@ async function main() {
   if (last) await openSession(last, { quiet: true });
   document.documentElement.dataset.ready = "true";
   performance.mark("pidlab:ready");
+  loadPlotly();
 }
 
 main();
