@@ -47,7 +47,7 @@ GOAL_MS = 1000.0
 
 def pinned_bundle() -> str:
     html = (ROOT / "frontend" / "index.html").read_text()
-    match = re.search(r'src="/vendor/(plotly-[^"]+\.min\.js)"', html)
+    match = re.search(r'(?:src|href)="/vendor/(plotly-[^"]+\.min\.js)"', html)
     if not match:
         raise SystemExit("index.html loads no /vendor/plotly-*.min.js")
     return match.group(1)
