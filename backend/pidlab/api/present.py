@@ -53,4 +53,5 @@ def session_document(view: SessionView, viewer: Identity, owner: str) -> dict[st
         "updated_at": iso(view.updated_at),
         "mine": view.owner == viewer.id,
         "owner": owner,
+        "queue_position": view.queue_position,
     }

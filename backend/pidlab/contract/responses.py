@@ -182,6 +182,8 @@ class SessionDocument(_Response):
     updated_at: str
     mine: bool
     owner: str
+    queue_position: int | None = Field(
+        None, description="while queued: 1-based place in the fair queue's current order")
 
 
 class SessionListItem(_Response):

@@ -1,28 +1,38 @@
-"""Learning sessions off the event loop: a bounded worker pool, a queue, stop, delete, shutdown."""
+"""Learning sessions off the event loop: a fair queue, a thread pool, stop, delete, shutdown.
+
+A session is prepared by the core (``jobs.prepare_session``), submitted here, written to
+the store as ``queued`` and handed to the :class:`~pidlab.service.scheduler.FairScheduler`;
+whenever a place frees, the scheduler picks what starts next and the manager gives it to
+a :class:`concurrent.futures.ThreadPoolExecutor`. Numba kernels release the GIL, so the
+workers run in parallel and the event loop stays responsive.
+
+Locks: the manager's lock guards only in-memory structures and is never held across a
+database write (the event loop takes it, for ``/api/health`` and the stream). Each live
+session's own lock is held while that session is written, so a delete cannot race a
+write; only worker threads take it.
+"""
 
 from __future__ import annotations
 
 import logging
-import math
 import threading
-import time
-from collections import deque
-from collections.abc import Callable
+from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass, field
 from typing import Any, Protocol
 
 from pidlab.core import jobs
+from pidlab.core.errors import ParameterError
+from pidlab.core.status import SessionStatus
 from pidlab.encoding import dumps
+from pidlab.service.buffer import EpisodeBuffer
+from pidlab.service.clock import SYSTEM_CLOCK, Clock
 from pidlab.service.hub import Hub
 from pidlab.service.limits import LimitExceeded
+from pidlab.service.scheduler import LIGHT_COST, FairScheduler, Ticket
 from pidlab.service.settings import Settings
-from pidlab.service.store import EpisodeRow, SessionRow, Store, new_id
+from pidlab.service.store import SessionRow, Store, new_id
 
 log = logging.getLogger("pidlab.sessions")
-
-#: Buffered episodes are committed at least this often (and at every status change).
-FLUSH_SECONDS = 0.5
-FLUSH_EPISODES = 200
 
 REASON_DIED_RUNNING = (
     "the server stopped while this session was running; its episodes so far are kept"
@@ -52,40 +62,71 @@ class SessionRunLike(Protocol):
     def best_trajectory(self) -> dict[str, Any] | None: ...
 
 
-@dataclass(eq=False)
-class ActiveSession:
-    """A queued or running session held in memory by this server.
+def session_cost(run: Any) -> float:
+    """``states × samples per episode × episodes``: the kernel's work, up to a constant."""
+    states = int(getattr(getattr(run, "plant", None), "n_states", 1) or 1)
+    samples = int(getattr(getattr(run, "scenario", None), "n_samples", 1) or 1)
+    episodes = int(run.request.get("max_episodes", 1) or 1)
+    return float(states * samples * episodes)
 
-    Everything below ``lock`` is guarded by it; the store is written for this
-    session only while holding it, so a delete can never race with a write.
-    """
+
+def plant_label(run: Any) -> dict[str, Any]:
+    """``{"id", "name", "inputs", "outputs"}`` of a session's plant, for listings and CSV."""
+    plant = getattr(run, "plant", None)
+    return {
+        "id": str(getattr(plant, "id", "unknown")),
+        "name": str(getattr(plant, "name", "")),
+        "inputs": [str(s.name) for s in getattr(plant, "inputs", ())],
+        "outputs": [str(s.name) for s in getattr(plant, "outputs", ())],
+    }
+
+
+@dataclass(frozen=True)
+class SessionInfo:
+    """What never changes about a session."""
 
     id: str
     owner: str
     plant: dict[str, Any]
-    run: SessionRunLike
     created_at: float
+    cost: float
+
+
+@dataclass
+class SessionState:
+    """Where a session is: its status, why, and when that last changed."""
+
+    status: SessionStatus
+    reason: str | None
+    updated_at: float
+
+
+@dataclass(eq=False)
+class LiveSession:
+    """A session this server is queueing or running.
+
+    ``lock`` guards ``state``, ``buffer`` and ``closed``. ``closed`` means its end is
+    recorded or it was deleted: nothing more is written for it. ``stop_reason`` says why
+    it is being stopped when it is not its owner stopping it (a shutdown).
+    """
+
+    info: SessionInfo
+    run: SessionRunLike
+    state: SessionState
+    buffer: EpisodeBuffer
     hub: Hub = field(default_factory=Hub)
     lock: threading.Lock = field(default_factory=threading.Lock)
     ended: threading.Event = field(default_factory=threading.Event)
-    status: str = "queued"
-    reason: str | None = None
-    updated_at: float = 0.0
-    summary: dict[str, Any] = field(default_factory=dict)
-    stored_summary: dict[str, Any] = field(default_factory=dict)
-    episodes: list[dict[str, Any]] = field(default_factory=list)
-    pending: list[EpisodeRow] = field(default_factory=list)
-    stored: int = 0
-    last_flush: float = 0.0
-    end_reason: str | None = None
-    gone: bool = False
+    closed: bool = False
+    stop_reason: str | None = None
 
-    def best(self) -> tuple[int, float] | None:
-        best = self.summary.get("best_episode")
-        cost = self.summary.get("best_cost")
-        if best is None or cost is None or not math.isfinite(cost):
-            return None
-        return int(best), float(cost)
+    @property
+    def id(self) -> str:
+        return self.info.id
+
+    @property
+    def owner(self) -> str:
+        return self.info.owner
 
 
 @dataclass(frozen=True)
@@ -102,126 +143,146 @@ class SessionView:
     n_episodes: int
     best_cost: float | None
     document: dict[str, Any]
-
-
-def plant_label(run: Any) -> dict[str, Any]:
-    """``{"id", "name", "inputs", "outputs"}`` of a session's plant, for listings and CSV."""
-    plant = getattr(run, "plant", None)
-    return {
-        "id": str(getattr(plant, "id", "unknown")),
-        "name": str(getattr(plant, "name", "")),
-        "inputs": [str(s.name) for s in getattr(plant, "inputs", ())],
-        "outputs": [str(s.name) for s in getattr(plant, "outputs", ())],
-    }
+    queue_position: int | None = None
 
 
 class SessionManager:
-    """Runs sessions on ``max_running`` worker threads; more wait in a bounded queue.
+    """Runs sessions on ``max_running`` places plus an express one; more wait, fairly.
 
-    Thread-safe. Numba kernels release the GIL, so the workers really run in
-    parallel and the event loop stays responsive. Every status change is
-    committed; episodes are committed in batches (at most ``FLUSH_SECONDS``
-    apart) and always before the session's end is announced.
+    Thread-safe. Every status change is committed; episodes are committed in batches
+    (see :class:`~pidlab.service.buffer.EpisodeBuffer`) and always before the session's
+    end is announced.
     """
 
-    def __init__(self, store: Store, settings: Settings, *,
-                 clock: Callable[[], float] = time.time) -> None:
+    def __init__(self, store: Store, settings: Settings, *, clock: Clock = SYSTEM_CLOCK,
+                 light_cost: float = LIGHT_COST) -> None:
         self.store = store
         self.settings = settings
         self._clock = clock
         self._lock = threading.Lock()
-        self._work = threading.Condition(self._lock)
-        self._queue: deque[ActiveSession] = deque()
-        self._active: dict[str, ActiveSession] = {}
-        self._workers: list[threading.Thread] = []
+        self._live: dict[str, LiveSession] = {}
+        self._reserved: list[SessionInfo] = []  # admitted, row being written
+        self._scheduler = FairScheduler(settings.max_running, light_cost, clock.monotonic)
+        self._executor = ThreadPoolExecutor(max_workers=settings.max_running + 1,
+                                            thread_name_prefix="pidlab-session")
         self._closing = False
         self._mean_seconds = 2.0
         self.recovered = store.sessions.recover_interrupted(
-            now=clock(), running_reason=REASON_DIED_RUNNING, queued_reason=REASON_DIED_QUEUED
+            now=clock.time(), running_reason=REASON_DIED_RUNNING,
+            queued_reason=REASON_DIED_QUEUED,
         )
         if self.recovered:
             log.warning("marked %d sessions of a previous server as failed", self.recovered)
 
     # -- queries -------------------------------------------------------------------
     def counts(self) -> tuple[int, int]:
-        """(running, queued) right now."""
+        """(running, queued) right now (never waits for the database)."""
         with self._lock:
-            queued = len(self._queue)
-            return len(self._active) - queued, queued
+            return self._scheduler.n_running, self._scheduler.n_waiting
 
-    def active(self, session_id: str) -> ActiveSession | None:
+    def active(self, session_id: str) -> LiveSession | None:
         """The live session, if this server is running or queueing it."""
         with self._lock:
-            return self._active.get(session_id)
+            return self._live.get(session_id)
+
+    def queue_position(self, session_id: str) -> int | None:
+        """1-based place among the waiting sessions, or ``None`` if it is not waiting."""
+        with self._lock:
+            return self._scheduler.position(session_id)
 
     def view(self, session_id: str) -> SessionView | None:
         """The session document and listing fields, from memory or from the store."""
-        a = self.active(session_id)
-        if a is not None:
-            with a.lock:
-                if not a.gone:
-                    return self._live_view(a)
+        s = self.active(session_id)
+        if s is not None:
+            position = self.queue_position(session_id)
+            with s.lock:
+                if not s.closed:
+                    return _live_view(s, position)
         row = self.store.sessions.get(session_id)
         return None if row is None else stored_view(row, self.store)
 
     def overlay(self, session_id: str) -> tuple[str, int, float | None, float] | None:
         """Live (status, n_episodes, best_cost, updated_at) for a listing, if active."""
-        a = self.active(session_id)
-        if a is None:
+        s = self.active(session_id)
+        if s is None:
             return None
-        with a.lock:
-            best = a.best()
-            return a.status, len(a.episodes), best[1] if best else None, a.updated_at
-
-    def _live_view(self, a: ActiveSession) -> SessionView:
-        doc = jobs.session_document(
-            a.id, status=a.status, reason=a.reason, episodes=list(a.episodes), summary=a.summary
-        )
-        best = a.best()
-        return SessionView(a.id, a.owner, a.plant, a.status, a.reason, a.created_at,
-                           a.updated_at, len(a.episodes), best[1] if best else None, doc)
+        with s.lock:
+            best = s.buffer.best()
+            return (s.state.status.value, len(s.buffer.episodes), best[1] if best else None,
+                    s.state.updated_at)
 
     # -- submitting ----------------------------------------------------------------
-    def submit(self, run: SessionRunLike, *, owner: str) -> ActiveSession:
+    def submit(self, run: SessionRunLike, *, owner: str) -> LiveSession:
         """Queue a prepared session; raise :class:`LimitExceeded` past a limit."""
-        now = self._clock()
-        a = ActiveSession(id=new_id(), owner=owner, plant=plant_label(run), run=run,
-                          created_at=now, updated_at=now)
-        a.summary = a.stored_summary = run.summary()
+        cost = session_cost(run)
+        if cost > self.settings.max_session_cost:
+            raise ParameterError(
+                f"this session's work (states × samples × episodes = {cost:.3g}) is more than "
+                f"this server allows for one session ({self.settings.max_session_cost:.3g}); "
+                "use fewer episodes or a shorter duration", ("max_episodes",))
+        now = self._clock.time()
+        info = SessionInfo(new_id(), owner, plant_label(run), now, cost)
+        summary = run.summary()
         with self._lock:
-            if self._closing:
-                raise LimitExceeded("The server is shutting down; try again in a moment.", 5)
-            mine = sum(1 for s in self._active.values() if s.owner == owner)
-            limit = self.settings.max_per_user
-            if mine >= limit:
-                raise LimitExceeded(
-                    f"You already have {mine} sessions running or queued (at most {limit} at "
-                    "once); wait for one to finish or stop one.", self._retry_after(1),
-                )
-            running = len(self._active) - len(self._queue)
-            if running >= self.settings.max_running and len(self._queue) >= \
-                    self.settings.max_queued:
-                raise LimitExceeded(
-                    f"The server is busy: {len(self._queue)} sessions are already waiting. "
-                    "Try again shortly.", self._retry_after(len(self._queue) + 1),
-                )
-            self.store.sessions.create(a.id, owner=owner, plant=a.plant, created_at=now,
-                                       summary=a.summary)
-            self._active[a.id] = a
-            self._queue.append(a)
-            if len(self._workers) < self.settings.max_running:
-                self._spawn_worker()
-            self._work.notify()
-        return a
+            self._admit(info)
+            self._reserved.append(info)
+        try:  # the row is written without the manager's lock: health and streams never wait
+            self.store.sessions.create(info.id, owner=owner, plant=info.plant, created_at=now,
+                                       summary=summary)
+        finally:
+            with self._lock:
+                self._reserved.remove(info)
+        s = LiveSession(info, run, SessionState(SessionStatus.QUEUED, None, now),
+                        EpisodeBuffer(self._clock.monotonic, summary))
+        with self._lock:
+            closing = self._closing
+            if not closing:
+                self._live[info.id] = s
+                self._scheduler.add(Ticket(info.id, owner, cost, self._clock.monotonic()))
+                self._dispatch()
+        if closing:
+            self._finish(s, SessionStatus.STOPPED, REASON_SHUTDOWN_QUEUED, summary, None)
+        return s
+
+    def _admit(self, info: SessionInfo) -> None:
+        """Raise :class:`LimitExceeded` if ``info`` may not join (caller holds the lock)."""
+        if self._closing:
+            raise LimitExceeded("The server is shutting down; try again in a moment.", 5)
+        owner = info.owner
+        reserved = [r for r in self._reserved if r.owner == owner]
+        mine = self._scheduler.owner_count(owner) + len(reserved)
+        limit = self.settings.max_per_user
+        if mine >= limit:
+            raise LimitExceeded(
+                f"You already have {mine} sessions running or queued (at most {limit} at "
+                "once); wait for one to finish or stop one.", self._retry_after(1),
+            )
+        held = self._scheduler.owner_cost(owner) + sum(r.cost for r in reserved)
+        cap = self.settings.max_owner_cost
+        if held + info.cost > cap:
+            raise LimitExceeded(
+                f"Your running and queued sessions already hold {held:.3g} of work "
+                f"(states × samples × episodes); with this one ({info.cost:.3g}) that passes "
+                f"the {cap:.3g} one person may have at once. Wait for one to finish.",
+                self._retry_after(1),
+            )
+        waiting = self._scheduler.n_waiting + len(self._reserved)
+        busy = self._scheduler.n_running >= self.settings.max_running
+        if busy and waiting >= self.settings.max_queued:
+            raise LimitExceeded(
+                f"The server is busy: {waiting} sessions are already waiting. "
+                "Try again shortly.", self._retry_after(waiting + 1),
+            )
 
     def _retry_after(self, ahead: int) -> float:
         return max(1.0, self._mean_seconds * ahead / self.settings.max_running)
 
-    def _spawn_worker(self) -> None:
-        t = threading.Thread(target=self._worker, name=f"pidlab-session-{len(self._workers)}",
-                             daemon=True)
-        self._workers.append(t)
-        t.start()
+    def _dispatch(self) -> None:
+        """Start whatever the scheduler picks (caller holds the lock)."""
+        if self._closing:
+            return
+        for ticket in self._scheduler.pick():
+            self._executor.submit(self._execute, self._live[ticket.id])
 
     # -- stop and delete -----------------------------------------------------------
     def stop(self, session_id: str, *, wait: float = 10.0) -> bool:
@@ -230,178 +291,173 @@ class SessionManager:
         Waits up to ``wait`` seconds for it to end. Returns whether it was active.
         """
         with self._lock:
-            a = self._active.get(session_id)
-            if a is None:
+            s = self._live.get(session_id)
+            if s is None:
                 return False
-            was_queued = a in self._queue
-            if was_queued:
-                self._queue.remove(a)
-        if was_queued:
-            self._finish(a, "stopped", REASON_STOPPED_QUEUED, a.summary, None)
+            was_waiting = self._scheduler.discard(session_id)
+        if was_waiting:
+            self._finish(s, SessionStatus.STOPPED, REASON_STOPPED_QUEUED, s.buffer.summary, None)
         else:
-            a.run.stop()
-            a.ended.wait(wait)
+            s.run.stop()
+            s.ended.wait(wait)
         return True
 
     def delete(self, session_id: str) -> bool:
         """Delete a session (stopping it first if active); ``False`` if there was none."""
         with self._lock:
-            a = self._active.pop(session_id, None)
-            if a is not None and a in self._queue:
-                self._queue.remove(a)
-        if a is not None:
-            with a.lock:
-                a.gone = True
-                a.run.stop()
+            s = self._live.pop(session_id, None)
+            if s is not None:
+                self._scheduler.discard(session_id)
+        if s is not None:
+            with s.lock:
+                s.closed = True
+                s.run.stop()
                 deleted = self.store.sessions.delete(session_id)
-            a.hub.close(end_frame("stopped", REASON_DELETED))
-            a.ended.set()
+            s.hub.close(end_frame(SessionStatus.STOPPED, REASON_DELETED))
+            s.ended.set()
         else:
             deleted = self.store.sessions.delete(session_id)
         self.store.db.reclaim()  # give the freed pages back to the file system
         return deleted
 
     # -- running -------------------------------------------------------------------
-    def _worker(self) -> None:
-        while True:
-            with self._lock:
-                while not self._queue and not self._closing:
-                    self._work.wait()
-                if not self._queue:
-                    return
-                a = self._queue.popleft()
-            try:
-                self._execute(a)
-            except Exception:  # keep the worker alive whatever happens
-                log.exception("session %s failed outside the core", a.id[:8])
-                self._finish(a, "failed", "internal error in the session service", a.summary,
-                             None)
-
-    def _execute(self, a: ActiveSession) -> None:
-        started = time.monotonic()
-        with a.lock:
-            if a.gone:
-                return
-            a.status = "running"
-            a.updated_at = self._clock()
-            a.last_flush = started
-            self.store.sessions.save(a.id, updated_at=a.updated_at, status="running")
+    def _execute(self, s: LiveSession) -> None:
+        """A worker's job: run one session to its end, then free its place."""
+        started = self._clock.monotonic()
         try:
-            for record in a.run:
+            self._run(s)
+        except Exception:  # keep the pool healthy whatever happens
+            log.exception("session %s failed outside the core", s.id[:8])
+            self._finish(s, SessionStatus.FAILED, "internal error in the session service",
+                         s.buffer.summary, None)
+        finally:
+            elapsed = self._clock.monotonic() - started
+            with self._lock:
+                self._mean_seconds = 0.8 * self._mean_seconds + 0.2 * elapsed
+                self._scheduler.done(s.id)
+                self._dispatch()
+
+    def _run(self, s: LiveSession) -> None:
+        with s.lock:
+            if s.closed:
+                return
+            s.state = SessionState(SessionStatus.RUNNING, None, self._clock.time())
+            self.store.sessions.save(s.id, updated_at=s.state.updated_at,
+                                     status=SessionStatus.RUNNING)
+        try:
+            for record in s.run:
                 episode = record.to_dict()
                 frame = dumps(record.to_frame()).decode()
-                summary = a.run.summary()
-                with a.lock:
-                    if a.gone:
-                        a.run.stop()
+                summary = s.run.summary()
+                with s.lock:
+                    if s.closed:
+                        s.run.stop()
                         continue
-                    a.episodes.append(episode)
-                    a.pending.append(EpisodeRow(int(episode["index"]), float(episode["cost"]),
-                                                episode["gains"], frame))
-                    a.summary = summary
-                    a.updated_at = self._clock()
-                    if (time.monotonic() - a.last_flush >= FLUSH_SECONDS
-                            or len(a.pending) >= FLUSH_EPISODES):
-                        self._flush(a)
-                a.hub.publish(frame)
-                if a.hub.n_frames - a.stored > 0:
-                    a.hub.persisted(a.stored)
-            status, reason = a.run.status, a.run.reason
-            summary = a.run.outcome()
+                    s.state.updated_at = self._clock.time()
+                    if s.buffer.add(episode, frame, summary):
+                        self._flush(s)
+                    committed = s.buffer.n_committed
+                s.hub.publish(frame)
+                s.hub.persisted(committed)
+            status, reason = SessionStatus(s.run.status), s.run.reason
+            summary = s.run.outcome()
         except Exception as exc:
-            log.exception("session %s failed", a.id[:8])
-            status, reason, summary = "failed", f"internal error: {exc!r}", a.summary
-        if status == "stopped" and a.end_reason:
-            reason = a.end_reason
+            log.exception("session %s failed", s.id[:8])
+            status, reason, summary = SessionStatus.FAILED, f"internal error: {exc!r}", \
+                s.buffer.summary
+        if status is SessionStatus.STOPPED and s.stop_reason:
+            reason = s.stop_reason
         try:
-            trajectory = a.run.best_trajectory()
+            trajectory = s.run.best_trajectory()
         except Exception:
-            log.exception("session %s: no best trajectory", a.id[:8])
+            log.exception("session %s: no best trajectory", s.id[:8])
             trajectory = None
-        self._finish(a, status, reason, summary, trajectory)
-        elapsed = time.monotonic() - started
-        with self._lock:
-            self._mean_seconds = 0.8 * self._mean_seconds + 0.2 * elapsed
+        self._finish(s, status, reason, summary, trajectory)
 
-    def _flush(self, a: ActiveSession) -> None:
-        """Commit buffered episodes (caller holds ``a.lock``)."""
-        self.store.sessions.save(a.id, updated_at=a.updated_at, episodes=a.pending,
-                                 progress=a.summary, best=a.best())
-        a.stored_summary = a.summary
-        a.stored += len(a.pending)
-        a.pending = []
-        a.last_flush = time.monotonic()
+    def _flush(self, s: LiveSession) -> None:
+        """Commit the buffered episodes and the progress (caller holds ``s.lock``)."""
+        flush = s.buffer.take()
+        self.store.sessions.save(s.id, updated_at=s.state.updated_at, episodes=flush.episodes,
+                                 progress=flush.summary, best=flush.best)
+        s.buffer.committed(flush)
 
-    def _finish(self, a: ActiveSession, status: str, reason: str | None,
+    def _finish(self, s: LiveSession, status: SessionStatus, reason: str | None,
                 summary: dict[str, Any], trajectory: dict[str, Any] | None) -> None:
         """Commit the end of a session, then announce it to subscribers."""
-        with a.lock:
-            if a.gone:
+        with s.lock:
+            if s.closed:
                 return
-            a.status, a.reason, a.summary = status, reason, summary
-            a.updated_at = self._clock()
+            s.buffer.summary = summary
+            now = self._clock.time()
+            flush = s.buffer.take()
             try:
                 self.store.sessions.save(
-                    a.id, status=status, reason=reason, updated_at=a.updated_at,
-                    episodes=a.pending, best_trajectory=trajectory, progress=summary,
-                    best=a.best(),
+                    s.id, updated_at=now, status=status, reason=reason, episodes=flush.episodes,
+                    progress=summary, best=flush.best, best_trajectory=trajectory,
                 )
+                s.buffer.committed(flush)
             except Exception:  # e.g. a non-finite number in the core's results
-                log.exception("could not store the end of session %s", a.id[:8])
-                status, reason = "failed", REASON_UNSTORABLE
-                a.status, a.reason, a.summary = status, reason, a.stored_summary
-                a.episodes = a.episodes[: a.stored]
-                a.pending = []
+                log.exception("could not store the end of session %s", s.id[:8])
+                status, reason = SessionStatus.FAILED, REASON_UNSTORABLE
+                s.buffer.rollback()
                 try:  # what was stored before is known to be storable
-                    self.store.sessions.save(
-                        a.id, status=status, reason=reason, updated_at=a.updated_at,
-                        best_trajectory=None, progress=a.stored_summary,
-                    )
+                    self.store.sessions.save(s.id, updated_at=now, status=status, reason=reason,
+                                             best_trajectory=None)
                 except Exception:
-                    log.exception("could not mark session %s failed", a.id[:8])
-            a.stored += len(a.pending)
-            a.pending = []
-            a.gone = True  # nothing more is written for it
-        a.hub.close(end_frame(status, reason))
+                    log.exception("could not mark session %s failed", s.id[:8])
+            s.state = SessionState(status, reason, now)
+            s.closed = True
+        s.hub.close(end_frame(status, reason))
         with self._lock:
-            if self._active.get(a.id) is a:
-                del self._active[a.id]
-        a.ended.set()
+            if self._live.get(s.id) is s:
+                del self._live[s.id]
+        s.ended.set()
 
     # -- shutdown ------------------------------------------------------------------
     def shutdown(self, timeout: float | None = None) -> None:
-        """Stop everything, commit every session as ended, and let the workers go."""
+        """Stop everything, commit every session as ended, and let the pool go."""
         timeout = self.settings.shutdown_timeout if timeout is None else timeout
         with self._lock:
-            if self._closing and not self._active:
+            if self._closing and not self._live:
                 return
             self._closing = True
-            queued = list(self._queue)
-            self._queue.clear()
-            running = [a for a in self._active.values() if a not in queued]
-            self._work.notify_all()
-        for a in queued:
-            self._finish(a, "stopped", REASON_SHUTDOWN_QUEUED, a.summary, None)
-        for a in running:
-            a.end_reason = REASON_SHUTDOWN_RUNNING
-            a.run.stop()
-        deadline = time.monotonic() + timeout
-        for a in running:
-            a.ended.wait(max(0.0, deadline - time.monotonic()))
-        for a in running:  # a worker stuck in a very long episode: end it as failed
-            if not a.ended.is_set():
-                self._finish(a, "failed", REASON_SHUTDOWN_RUNNING, a.summary, None)
-        for t in self._workers:
-            t.join(max(0.0, deadline - time.monotonic()))
+            waiting = [self._live[t.id] for t in self._scheduler.order()]
+            for s in waiting:
+                self._scheduler.discard(s.id)
+            running = [s for s in self._live.values() if s not in waiting]
+        for s in waiting:
+            self._finish(s, SessionStatus.STOPPED, REASON_SHUTDOWN_QUEUED, s.buffer.summary, None)
+        for s in running:
+            s.stop_reason = REASON_SHUTDOWN_RUNNING
+            s.run.stop()
+        deadline = self._clock.monotonic() + timeout
+        for s in running:
+            s.ended.wait(max(0.0, deadline - self._clock.monotonic()))
+        for s in running:  # a worker stuck in a very long episode: end it as failed
+            if not s.ended.is_set():
+                self._finish(s, SessionStatus.FAILED, REASON_SHUTDOWN_RUNNING,
+                             s.buffer.summary, None)
+        # a worker still inside one long episode finishes it and writes nothing more
+        self._executor.shutdown(wait=False, cancel_futures=True)
 
 
-def end_frame(status: str, reason: str | None) -> str:
+def _live_view(s: LiveSession, position: int | None) -> SessionView:
+    """The document of a live session (caller holds ``s.lock``)."""
+    doc = jobs.session_document(s.id, status=s.state.status.value, reason=s.state.reason,
+                                episodes=list(s.buffer.episodes), summary=s.buffer.summary)
+    best = s.buffer.best()
+    return SessionView(s.id, s.owner, s.info.plant, s.state.status.value, s.state.reason,
+                       s.info.created_at, s.state.updated_at, len(s.buffer.episodes),
+                       best[1] if best else None, doc, position)
+
+
+def end_frame(status: SessionStatus | str, reason: str | None) -> str:
     """The stream's last frame."""
-    return dumps({"type": "end", "status": status, "reason": reason}).decode()
+    return dumps({"type": "end", "status": str(status), "reason": reason}).decode()
 
 
 def stored_view(row: SessionRow, store: Store) -> SessionView:
-    """A stored session's view: its final document, or one rebuilt from its summary."""
+    """A stored session's view: its document assembled from its summary and episodes."""
     doc = jobs.session_document(row.id, status=row.status, reason=row.reason,
                                 episodes=store.sessions.episodes(row.id), summary=row.summary)
     plant = row.plant if isinstance(row.plant, dict) else {"id": str(row.plant), "name": ""}

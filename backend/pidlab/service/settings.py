@@ -100,6 +100,15 @@ class Settings(BaseSettings):
     identity_rate: float = Field(0.5, gt=0, allow_inf_nan=False)  # new identities/s/address
     identity_burst: float = Field(120.0, ge=1, allow_inf_nan=False)  # ... after this many
     guess_interval: float = Field(3.0, gt=0, allow_inf_nan=False)  # s per wrong code/address
+    # service limits (issue 13): work per session and per owner in states × samples ×
+    # episodes (1e9 is the core's largest session), open streams per identity, the seconds
+    # a stream send may take, and saved probes/simulations per owner (count, bytes)
+    max_session_cost: float = Field(1e9, gt=0, allow_inf_nan=False)
+    max_owner_cost: float = Field(2e9, gt=0, allow_inf_nan=False)
+    max_streams: int = Field(8, ge=1)
+    stream_send_timeout: float = Field(10.0, gt=0, allow_inf_nan=False)
+    max_saved: int = Field(200, ge=1)
+    max_saved_bytes: int = Field(64_000_000, ge=1)
 
     @classmethod
     def settings_customise_sources(

@@ -22,9 +22,10 @@ from pidlab.api.schemas import (
     SessionRequest,
 )
 from pidlab.core import jobs
+from pidlab.core.status import SessionStatus
 from pidlab.encoding import dumps
 from pidlab.service.identity import Credentials, Identity
-from pidlab.service.sessions import ActiveSession, SessionManager, SessionView
+from pidlab.service.sessions import LiveSession, SessionManager, SessionView
 from pidlab.service.store import Store
 
 router = APIRouter(prefix="/api/sessions", tags=["sessions"])
@@ -54,11 +55,11 @@ async def create_session(body: SessionRequest, manager: ManagerDep, identity: Id
     """Start a learning session; it is queued and runs in the background."""
     active = await core(_prepare_and_submit, manager, body, identity.id)
     # the status it was created with; a short session may have ended by now already
-    return JSONResponse({"id": active.id, "status": "queued"}, status_code=201)
+    return JSONResponse({"id": active.id, "status": SessionStatus.QUEUED.value}, status_code=201)
 
 
 def _prepare_and_submit(manager: SessionManager, body: SessionRequest, owner: str
-                        ) -> ActiveSession:
+                        ) -> LiveSession:
     return manager.submit(jobs.prepare_session(body), owner=owner)
 
 
@@ -69,7 +70,7 @@ def _listing(manager: SessionManager, credentials: Credentials, identity: Identi
     items = []
     for r in rows:
         status, n_episodes, best_cost, updated = r.status, r.n_episodes, r.best_cost, r.updated_at
-        live = manager.overlay(r.id) if status in ("queued", "running") else None
+        live = manager.overlay(r.id) if not SessionStatus(status).terminal else None
         if live is not None:
             status, n_episodes, best_cost, updated = live
         plant = r.plant if isinstance(r.plant, dict) else {"id": str(r.plant)}
@@ -203,7 +204,7 @@ def _export(manager: SessionManager, credentials: Credentials, identity: Identit
                         "text/csv; charset=utf-8")
     trajectory = manager.store.sessions.best_trajectory(session_id)
     if trajectory is None:
-        if view.status in ("queued", "running"):
+        if not SessionStatus(view.status).terminal:
             return problem(409, "the best episode's trajectory is saved when the session ends; "
                                 "export it then")
         return problem(409, "this session has no saved trajectory (it ran no episode, or the "
