@@ -1,0 +1,176 @@
+"""The session manager with a fake run, a hand-driven clock and a real SQLite store."""
+
+from __future__ import annotations
+
+import sqlite3
+import threading
+from collections.abc import Iterator
+from pathlib import Path
+from typing import Any
+
+import pytest
+
+from pidlab.core.errors import ParameterError
+from pidlab.service.buffer import FLUSH_SECONDS
+from pidlab.service.limits import LimitExceeded
+from pidlab.service.sessions import REASON_STOPPED_QUEUED, SessionManager
+from pidlab.service.settings import Settings
+from pidlab.service.store import Store
+
+from .fakes import FakeClock, FakeRun, wait_for
+
+
+@pytest.fixture
+def store(tmp_path: Path) -> Iterator[Store]:
+    s = Store(tmp_path / "db.sqlite3")
+    yield s
+    s.close()
+
+
+@pytest.fixture
+def clock() -> FakeClock:
+    return FakeClock()
+
+
+def manager(store: Store, clock: FakeClock, **settings: Any) -> SessionManager:
+    values: dict[str, Any] = {"data_dir": store.path.parent, "max_running": 1}
+    values.update(settings)
+    return SessionManager(store, Settings(**values), clock=clock, light_cost=1000.0)
+
+
+def columns(store: Store, sid: str) -> tuple[str, str, int]:
+    conn = sqlite3.connect(store.path)
+    try:
+        row = conn.execute("SELECT setup, progress, n_episodes FROM sessions WHERE id = ?",
+                           (sid,)).fetchone()
+        return str(row[0]), str(row[1]), int(row[2])
+    finally:
+        conn.close()
+
+
+def test_flush_policy_on_the_injected_clock(store: Store, clock: FakeClock) -> None:
+    m = manager(store, clock)
+    run = FakeRun(episodes=6, gated=True)
+    s = m.submit(run, owner="alice")
+    setup, _, _ = columns(store, s.id)
+    run.step(3)
+    wait_for(lambda: s.hub.n_frames == 3)
+    assert columns(store, s.id)[2] == 0  # the clock has not moved: nothing flushed yet
+    assert m.view(s.id).n_episodes == 3  # type: ignore[union-attr]  # but readers see them
+    clock.advance(FLUSH_SECONDS)
+    run.step()
+    wait_for(lambda: s.hub.n_frames == 4)
+    wait_for(lambda: columns(store, s.id)[2] == 4)  # due: all four committed at once
+    setup_after, progress, _ = columns(store, s.id)
+    assert setup_after == setup  # the setup was written once, at creation
+    assert '"request"' in setup and '"request"' not in progress
+    assert '"best_episode":4' in progress
+    run.step(2)
+    assert s.ended.wait(30)
+    assert columns(store, s.id)[2] == 6  # the end commits the rest
+    view = m.view(s.id)
+    assert view is not None and view.status == "max_episodes"
+    assert [e["index"] for e in view.document["episodes"]] == [1, 2, 3, 4, 5, 6]
+    assert view.document["comparison"] == {"pid": {"iae": [1.0]}}
+    assert store.sessions.best_trajectory(s.id) is not None
+    m.shutdown()
+
+
+def test_fair_order_and_queue_positions(store: Store, clock: FakeClock) -> None:
+    m = manager(store, clock, max_running=1, max_per_user=3)
+    heavy = FakeRun(episodes=3, samples=1000, gated=True)  # cost 4 × 1000 × 3
+    a1 = m.submit(heavy, owner="alice")
+    wait_for(heavy.started.is_set)
+    alice_next = FakeRun(episodes=3, samples=2000, gated=True)
+    a2 = m.submit(alice_next, owner="alice")
+    clock.advance(1.0)
+    bob = FakeRun(episodes=3, samples=3000, gated=True)
+    b1 = m.submit(bob, owner="bob")
+    # alice's second waits although it came first and is cheaper: alice already runs one
+    assert (m.queue_position(a2.id), m.queue_position(b1.id)) == (1, 2)
+    assert m.view(a2.id).queue_position == 1  # type: ignore[union-attr]
+    light = FakeRun(episodes=2, samples=10, gated=True)  # cost 80: the express place
+    c1 = m.submit(light, owner="carol")
+    wait_for(light.started.is_set)
+    assert m.counts() == (2, 2)
+    light.step(2)
+    assert c1.ended.wait(30)  # finished while the heavy ones wait and run
+    heavy.step(3)
+    assert a1.ended.wait(30)
+    wait_for(lambda: alice_next.started.is_set() or bob.started.is_set())
+    # the place went to the cheapest that may run: alice's (cost 24000 < 36000)
+    assert alice_next.started.is_set() and not bob.started.is_set()
+    assert m.queue_position(b1.id) == 1 and m.view(b1.id).status == "queued"  # type: ignore[union-attr]
+    assert m.stop(b1.id)
+    assert m.view(b1.id).reason == REASON_STOPPED_QUEUED  # type: ignore[union-attr]
+    alice_next.step(3)
+    assert a2.ended.wait(30)
+    m.shutdown()
+
+
+def test_cost_caps(store: Store, clock: FakeClock) -> None:
+    m = manager(store, clock, max_session_cost=10_000, max_owner_cost=15_000, max_per_user=3)
+    with pytest.raises(ParameterError) as too_big:
+        m.submit(FakeRun(episodes=3, samples=1000), owner="alice")  # 12 000 > 10 000 · no
+    assert too_big.value.loc == ("max_episodes",) or "max_episodes" in str(too_big.value.loc)
+    first = FakeRun(episodes=2, samples=1000, gated=True)  # 8000
+    m.submit(first, owner="alice")
+    with pytest.raises(LimitExceeded, match="states × samples"):
+        m.submit(FakeRun(episodes=2, samples=1000), owner="alice")  # 16 000 held > 15 000
+    m.submit(FakeRun(episodes=2, samples=1000, gated=True), owner="bob")  # bob has his own cap
+    first.step(2)
+    m.shutdown()
+
+
+def test_counts_never_wait_for_a_database_write(store: Store, clock: FakeClock) -> None:
+    m = manager(store, clock, max_running=1)
+    blocker = sqlite3.connect(store.path, isolation_level=None, timeout=30)
+    blocker.execute("BEGIN IMMEDIATE")  # another writer holds the database
+    submitted = threading.Event()
+
+    def submit() -> None:
+        m.submit(FakeRun(episodes=1), owner="alice")
+        submitted.set()
+
+    t = threading.Thread(target=submit)
+    t.start()
+    answers = []
+    for _ in range(50):  # the submit is stuck writing its row; the counts still answer
+        answers.append(m.counts())
+    assert not submitted.is_set() and answers[-1] == (0, 0)
+    blocker.execute("ROLLBACK")
+    blocker.close()
+    t.join(60)
+    assert submitted.is_set()
+    m.shutdown()
+
+
+def test_delete_while_running_writes_nothing_more(store: Store, clock: FakeClock) -> None:
+    m = manager(store, clock)
+    run = FakeRun(episodes=5, gated=True)
+    s = m.submit(run, owner="alice")
+    run.step()
+    wait_for(lambda: s.hub.n_frames == 1)
+    assert m.delete(s.id)
+    run.step(4)
+    assert s.ended.wait(30)
+    wait_for(lambda: m.counts() == (0, 0))
+    assert store.sessions.get(s.id) is None and store.sessions.episodes(s.id) == []
+    m.shutdown()
+
+
+def test_shutdown_ends_queued_and_running(store: Store, clock: FakeClock) -> None:
+    m = manager(store, clock, max_running=1)
+    running = FakeRun(episodes=100, gated=True)
+    r = m.submit(running, owner="alice")
+    wait_for(running.started.is_set)
+    q = m.submit(FakeRun(episodes=2, samples=10_000), owner="bob")
+    running.step()
+    wait_for(lambda: r.hub.n_frames == 1)
+    m.shutdown(timeout=30)
+    rows = {sid: store.sessions.get(sid) for sid in (r.id, q.id)}
+    assert rows[r.id].status == "stopped" and "shut down" in rows[r.id].reason  # type: ignore[union-attr,operator]
+    assert rows[r.id].n_episodes == 1  # type: ignore[union-attr]
+    assert rows[q.id].status == "stopped" and "before" in rows[q.id].reason  # type: ignore[union-attr,operator]
+    with pytest.raises(LimitExceeded, match="shutting down"):
+        m.submit(FakeRun(), owner="carol")
