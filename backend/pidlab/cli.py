@@ -33,8 +33,13 @@ def _serve(args: argparse.Namespace) -> int:
         print(f"pidlab serve: {err}", file=sys.stderr)
         return 2
     from pidlab.server import serve
+    from pidlab.service.datadir import DataDirLocked
 
-    serve(settings, log_level=args.log_level)
+    try:
+        serve(settings, log_level=args.log_level)
+    except DataDirLocked as exc:  # another server holds the data directory
+        print(f"pidlab serve: {exc}", file=sys.stderr)
+        return 1
     return 0
 
 

@@ -62,7 +62,14 @@ class LiveServer:
     url: str
     settings: Settings
     app: Any = None
+    stopper: Any = None
     _clients: list[httpx.Client] = field(default_factory=list)
+
+    def stop(self) -> None:
+        """Shut this server down (its data dir is then free for another)."""
+        self.close_clients()
+        if self.stopper is not None:
+            self.stopper()
 
     @property
     def ws(self) -> str:
@@ -99,11 +106,12 @@ class ThreadServer:
         else:
             raise RuntimeError("uvicorn did not start")
         port = self.server.servers[0].sockets[0].getsockname()[1]
-        return LiveServer(f"http://127.0.0.1:{port}", self.settings, self.app)
+        return LiveServer(f"http://127.0.0.1:{port}", self.settings, self.app, self.stop)
 
     def stop(self) -> None:
         self.server.should_exit = True
-        self.thread.join(60)
+        if self.thread.is_alive():
+            self.thread.join(60)
 
 
 # -- real `pidlab serve` processes --------------------------------------------------

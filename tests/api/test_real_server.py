@@ -97,7 +97,9 @@ def test_kill_during_writes(pidlab_process: Callable[..., ServerProcess]) -> Non
         done = client.post("/api/sessions", json={"plant": "catamaran"}).json()["id"]
         finished = wait_until_done(client, done)
         finished_frames = stream(server.ws, done)
-        busy = [client.post("/api/sessions", json=VERY_LONG).json()["id"] for _ in range(2)]
+        # two students (one running session per owner): both places busy
+        with httpx.Client(base_url=server.url, timeout=60) as other:
+            busy = [c.post("/api/sessions", json=VERY_LONG).json()["id"] for c in (client, other)]
         for _ in deadline_loop(120):  # episodes are being committed
             if all(stored_episodes(db, s) > 0 for s in busy):
                 break

@@ -341,7 +341,8 @@ def test_finished_sessions_survive_a_restart(serve: Callable[..., LiveServer]) -
     sid = start(client, {"plant": "catamaran", "max_episodes": 4})
     doc = wait_until_done(client, sid)
     cookies = dict(client.cookies)
-    second = serve()  # a second server on the same data dir
+    first.stop()  # one server per data dir: the next one takes over the folder
+    second = serve()  # a new server on the same data dir
     again = second.client(cookies=cookies)
     assert again.get(f"/api/sessions/{sid}").json() == doc
     assert [s["id"] for s in again.get("/api/sessions").json()] == [sid]  # still the owner

@@ -20,18 +20,27 @@ T = TypeVar("T")
 
 
 class CoreRunner:
-    """Runs numerical work in worker threads, at most a few at a time.
+    """Runs core calls in worker threads: computations on a few places, cheap reads apart.
 
-    Core calls hold the GIL for much of their Python glue; letting dozens run at
-    once (the default thread pool takes 40) starves the event loop, so they get a
-    limiter of their own sized to the machine.
+    Core computations hold the GIL for much of their Python glue; letting dozens run at
+    once (the default thread pool takes 40) starves the event loop, so they share a
+    limiter sized to the machine (:meth:`__call__`). Cheap reads (the plant catalog, a
+    plant's document) have their own limiter (:meth:`read`), so a queue of heavy
+    simulations never delays a classmate's page load.
     """
 
-    def __init__(self, tokens: int | None = None) -> None:
+    def __init__(self, tokens: int | None = None, read_tokens: int = 8) -> None:
         self.limiter = anyio.CapacityLimiter(tokens or max(1, min(4, os.cpu_count() or 1)))
+        self.read_limiter = anyio.CapacityLimiter(read_tokens)
 
     async def __call__(self, fn: Callable[..., T], *args: Any, **kwargs: Any) -> T:
+        """A computation (a simulation, a probe, preparing a session)."""
         return await anyio.to_thread.run_sync(partial(fn, *args, **kwargs), limiter=self.limiter)
+
+    async def read(self, fn: Callable[..., T], *args: Any, **kwargs: Any) -> T:
+        """A cheap read: never queued behind computations."""
+        return await anyio.to_thread.run_sync(partial(fn, *args, **kwargs),
+                                              limiter=self.read_limiter)
 
 
 def _core(conn: HTTPConnection) -> CoreRunner:

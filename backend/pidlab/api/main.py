@@ -35,6 +35,8 @@ from pidlab.api.routes import (
     vendor,
 )
 from pidlab.core import jobs
+from pidlab.service.datadir import DataDirLock
+from pidlab.service.hub import StreamLimit
 from pidlab.service.identity import Credentials
 from pidlab.service.sessions import SessionManager
 from pidlab.service.settings import Settings
@@ -71,8 +73,14 @@ def _warm_up() -> None:
 def create_app(settings: Settings | None = None) -> FastAPI:
     """The pidlab application; ``settings`` default to the ``PIDLAB_*`` environment."""
     settings = settings or Settings.from_env()
-    store = Store(settings.database_path)
-    manager = SessionManager(store, settings)
+    lock = DataDirLock(settings.data_dir).acquire()  # raises DataDirLocked: one server per dir
+    try:
+        store = Store(settings.database_path, max_results_per_owner=settings.max_saved,
+                      max_result_bytes_per_owner=settings.max_saved_bytes)
+        manager = SessionManager(store, settings)
+    except BaseException:
+        lock.release()
+        raise
     credentials = Credentials(store.secret(), settings.access_code, settings.instructor_code,
                               access_max_age=settings.access_max_age,
                               instructor_max_age=settings.instructor_max_age)
@@ -90,6 +98,7 @@ def create_app(settings: Settings | None = None) -> FastAPI:
         await run_in_threadpool(manager.shutdown)
         await run_in_threadpool(sweeps.shutdown, app)
         store.close()
+        lock.release()
 
     app = FastAPI(
         title="pidlab",
@@ -106,6 +115,7 @@ def create_app(settings: Settings | None = None) -> FastAPI:
     app.state.credentials = credentials
     app.state.gate = gate
     app.state.core = CoreRunner()
+    app.state.streams = StreamLimit(settings.max_streams)
     errors.install(app)
     app.add_middleware(GateMiddleware, gate=gate)
     app.add_middleware(GZipMiddleware, minimum_size=1024, compresslevel=6)

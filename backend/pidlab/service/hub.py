@@ -145,3 +145,36 @@ class Hub:
                 dead.append(sub)
         for sub in dead:
             self._subscribers.discard(sub)
+
+
+class StreamLimit:
+    """Open streams per identity, at most ``limit`` each (a replay storm is refused).
+
+    Used from the event loop; the lock makes it safe from threads as well.
+    """
+
+    def __init__(self, limit: int) -> None:
+        self.limit = limit
+        self._open: dict[str, int] = {}
+        self._lock = threading.Lock()
+
+    def open(self, key: str) -> bool:
+        """Count one more stream for ``key``; ``False`` (and nothing counted) past the limit."""
+        with self._lock:
+            n = self._open.get(key, 0)
+            if n >= self.limit:
+                return False
+            self._open[key] = n + 1
+            return True
+
+    def close(self, key: str) -> None:
+        with self._lock:
+            n = self._open.get(key, 0) - 1
+            if n > 0:
+                self._open[key] = n
+            else:
+                self._open.pop(key, None)
+
+    def count(self, key: str) -> int:
+        with self._lock:
+            return self._open.get(key, 0)

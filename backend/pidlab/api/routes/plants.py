@@ -19,13 +19,13 @@ router = APIRouter(prefix="/api/plants", tags=["plants"])
 @router.get("", response_model=list[PlantSummary])
 async def list_plants(core: CoreDep) -> Response:
     """Every catalog plant: signals, sample time, linear or not."""
-    return JSONResponse(await core(catalog.list_plants))
+    return JSONResponse(await core.read(catalog.list_plants))
 
 
 @router.post("/describe", response_model=PlantDocument)
 async def describe(body: DescribeRequest, core: CoreDep) -> Response:
     """The plant document of any plant spec, custom state-space models included."""
-    return JSONResponse(await core(catalog.describe, body.plant))
+    return JSONResponse(await core.read(catalog.describe, body.plant))
 
 
 @router.get("/{plant_id}", response_model=PlantDocument, responses={404: {"model": Problem}})
@@ -33,7 +33,7 @@ async def get_plant(plant_id: str, request: Request, core: CoreDep) -> Response:
     """One plant with its defaults, model and exact Jacobian (query string: its params)."""
     params = dict(request.query_params) or None
     try:
-        doc = await core(catalog.describe_plant, plant_id, params)
+        doc = await core.read(catalog.describe_plant, plant_id, params)
     except UnknownPlantError as err:
         return problem(404, err.msg)
     except PidlabError as err:  # a parameter's error: the query string holds the params

@@ -12,7 +12,7 @@ from starlette.datastructures import Headers
 from starlette.websockets import WebSocketDisconnect
 
 from pidlab.api.middleware import IDENTITY_SCOPE_KEY
-from pidlab.service.hub import Hub, Subscriber, SubscriberDropped
+from pidlab.service.hub import Hub, StreamLimit, Subscriber, SubscriberDropped
 from pidlab.service.identity import Identity
 from pidlab.service.sessions import SessionManager, end_frame
 from pidlab.service.settings import Settings
@@ -24,6 +24,7 @@ CLOSE_UNAUTHORIZED = 4401
 CLOSE_FORBIDDEN_ORIGIN = 4403
 CLOSE_NOT_FOUND = 4404
 CLOSE_TOO_SLOW = 1013  # "try again later": reconnecting replays the episodes so far
+CLOSE_TOO_MANY = 4429  # like HTTP 429: this identity has too many streams open
 
 
 def origin_allowed(headers: Headers, settings: Settings) -> bool:
@@ -50,19 +51,42 @@ async def _wait_disconnect(websocket: WebSocket) -> None:
             return
 
 
-async def _send(websocket: WebSocket, text: str) -> None:
-    """Send one frame, then let other tasks run.
+class _ClientGone(Exception):
+    pass
 
-    A send into a socket with room returns without yielding; compressing and
-    writing a backlog of frames back to back (uvicorn compresses on the event
-    loop when the client offers permessage-deflate) would hold everyone else up.
+
+class _TooSlow(Exception):
+    pass
+
+
+async def _send(websocket: WebSocket, text: str, timeout: float) -> None:
+    """Send one frame within ``timeout`` seconds, then let other tasks run.
+
+    A client that stops reading fills its socket and then the server's send
+    buffer; the send then waits, and after ``timeout`` the stream is given up
+    (:class:`_TooSlow`) instead of holding the connection and its memory forever.
+    A send into a socket with room returns without yielding; writing a backlog
+    of frames back to back would hold everyone else up, hence the ``sleep(0)``.
     """
-    await websocket.send_text(text)
+    try:
+        await asyncio.wait_for(websocket.send_text(text), timeout)
+    except asyncio.TimeoutError:
+        raise _TooSlow from None
     await asyncio.sleep(0)
 
 
-class _ClientGone(Exception):
-    pass
+async def _replay(websocket: WebSocket, manager: SessionManager, session_id: str, count: int,
+                  gone: asyncio.Task[None], timeout: float) -> None:
+    """Send the first ``count`` stored frames (all if negative), one page in memory at a time."""
+    pages = manager.store.sessions.frame_pages(session_id, count=count)
+    while True:
+        page = await run_in_threadpool(next, pages, None)
+        if page is None:
+            return
+        for _, text in page:
+            if gone.done():
+                raise _ClientGone
+            await _send(websocket, text, timeout)
 
 
 async def _next(sub: Subscriber, gone: asyncio.Task[None]) -> tuple[str, bool]:
@@ -88,18 +112,29 @@ async def stream(websocket: WebSocket, session_id: str) -> None:
     if not identity.authorized:
         await websocket.close(code=CLOSE_UNAUTHORIZED, reason="this server needs the access code")
         return
+    limit: StreamLimit = app.state.streams
+    if not limit.open(identity.id):
+        await websocket.close(code=CLOSE_TOO_MANY, reason=f"too many open streams (at most "
+                              f"{limit.limit} per person); close another one first")
+        return
     gone = asyncio.ensure_future(_wait_disconnect(websocket))
     try:
         active = manager.active(session_id)
         if active is not None:
             await _stream_live(websocket, manager, session_id, active.hub, gone, settings)
         else:
-            await _stream_stored(websocket, manager, session_id)
+            await _stream_stored(websocket, manager, session_id, gone, settings)
     except (_ClientGone, WebSocketDisconnect):
         pass
+    except _TooSlow:
+        log.info("stream %s: a send took over %g s; closing", session_id[:8],
+                 settings.stream_send_timeout)
+        with contextlib.suppress(BaseException):
+            await asyncio.wait_for(websocket.close(code=CLOSE_TOO_SLOW, reason="too slow"), 1.0)
     except RuntimeError as exc:  # sending on a socket the client already closed
         log.debug("stream %s ended: %s", session_id[:8], exc)
     finally:
+        limit.close(identity.id)
         gone.cancel()
         with contextlib.suppress(BaseException):
             await gone
@@ -107,14 +142,15 @@ async def stream(websocket: WebSocket, session_id: str) -> None:
 
 async def _stream_live(websocket: WebSocket, manager: SessionManager, session_id: str,
                        hub: Hub, gone: asyncio.Task[None], settings: Settings) -> None:
+    timeout = settings.stream_send_timeout
     n_stored, backlog, sub = hub.subscribe(settings.stream_queue_frames)
     try:
-        stored = await run_in_threadpool(manager.store.sessions.frames, session_id, n_stored) \
-            if n_stored else []
-        for text in (*stored, *backlog):
+        if n_stored:
+            await _replay(websocket, manager, session_id, n_stored, gone, timeout)
+        for text in backlog:
             if gone.done():
                 return
-            await _send(websocket, text)
+            await _send(websocket, text, timeout)
         while True:
             try:
                 text, is_end = await _next(sub, gone)
@@ -125,7 +161,7 @@ async def _stream_live(websocket: WebSocket, manager: SessionManager, session_id
                            "reconnect to catch up",
                 )
                 return
-            await _send(websocket, text)
+            await _send(websocket, text, timeout)
             if is_end:
                 await websocket.close()
                 return
@@ -133,13 +169,13 @@ async def _stream_live(websocket: WebSocket, manager: SessionManager, session_id
         hub.unsubscribe(sub)
 
 
-async def _stream_stored(websocket: WebSocket, manager: SessionManager, session_id: str) -> None:
+async def _stream_stored(websocket: WebSocket, manager: SessionManager, session_id: str,
+                         gone: asyncio.Task[None], settings: Settings) -> None:
     row = await run_in_threadpool(manager.store.sessions.get, session_id)
     if row is None:
         await websocket.close(code=CLOSE_NOT_FOUND, reason="no session with this id")
         return
-    frames = await run_in_threadpool(manager.store.sessions.frames, session_id)
-    for text in frames:
-        await _send(websocket, text)
-    await websocket.send_text(end_frame(row.status, row.reason))
+    timeout = settings.stream_send_timeout
+    await _replay(websocket, manager, session_id, -1, gone, timeout)
+    await _send(websocket, end_frame(row.status, row.reason), timeout)
     await websocket.close()
