@@ -4,7 +4,10 @@ Run: ``python bench/server.py [--repeats 7]``. Starts a server on a free loopbac
 throw-away data dir, times ``POST /api/sessions {"plant": "catamaran"}`` until
 ``GET /api/sessions/{id}`` reports it finished (median of ``--repeats``), times
 ``bench/learning.py``'s ``numpy_reference_session()`` (the same learning written as a plain
-numpy loop) in the same run, and prints the ratio (goal: at least 20×). Nothing is asserted.
+numpy loop) in the same run, and prints the ratio (goal: at least 20×). It also times the
+same session run in-process by the core alone (``jobs.prepare_session`` → episodes →
+``outcome()``, what the server's worker does minus the service) and prints server / core
+(issue 8's goal: at most 2×). Nothing is asserted.
 """
 
 from __future__ import annotations
@@ -114,6 +117,21 @@ def time_session(client: httpx.Client, body: dict[str, object]) -> float:
     raise RuntimeError("session did not finish within 120 s")
 
 
+def time_core_session(body: dict[str, object]) -> float:
+    """Seconds the core alone takes for the session, in this process (no server)."""
+    if str(REPO / "backend") not in sys.path:
+        sys.path.insert(0, str(REPO / "backend"))
+    from pidlab.core import jobs
+
+    start = time.perf_counter()
+    run = jobs.prepare_session(dict(body))
+    for _ in run:
+        pass
+    run.outcome()
+    run.best_trajectory()
+    return time.perf_counter() - start
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--repeats", type=int, default=7)
@@ -123,16 +141,21 @@ def main() -> None:
     with running_server(PIDLAB_RATE="1000") as server, httpx.Client(base_url=server.url) as client:
         warm = time_session(client, body)  # first one: kernel load, probe, caches
         server_times = [time_session(client, body) for _ in range(args.repeats)]
+    time_core_session(body)  # warm-up: kernel load in this process
+    core_times = [time_core_session(body) for _ in range(args.repeats)]
     numpy_times = []
     for _ in range(max(3, args.repeats // 2)):
         start = time.perf_counter()
         learning.numpy_reference_session()
         numpy_times.append(time.perf_counter() - start)
     t_server, t_numpy = statistics.median(server_times), statistics.median(numpy_times)
+    t_core = statistics.median(core_times)
     print(f"first session through the server (warm-up):          {warm * 1e3:8.1f} ms")
     print(f"server session, POST → finished (median of {args.repeats}):     {t_server * 1e3:8.1f} ms")
     print(f"plain numpy loop, 52 episodes (median of {len(numpy_times)}):        {t_numpy * 1e3:8.1f} ms")
+    print(f"core alone, in-process (median of {args.repeats}):            {t_core * 1e3:8.1f} ms")
     print(f"ratio numpy / server: {t_numpy / t_server:.1f}x (goal >= 20x)")
+    print(f"ratio server / core:  {t_server / t_core:.2f}x (goal <= 2x)")
 
 
 if __name__ == "__main__":

@@ -1,73 +1,12 @@
-"""Hub fan-out, the token bucket and the credentials, without a server."""
+"""The token bucket, the credentials and the settings, without a server (the hub: tests/service)."""
 
 from __future__ import annotations
 
-import asyncio
-import threading
-
 import pytest
 
-from pidlab.service.hub import Hub, SubscriberDropped
 from pidlab.service.identity import ACCESS_COOKIE, INSTRUCTOR_COOKIE, Credentials
 from pidlab.service.limits import LimitExceeded, RateLimiter
 from pidlab.service.settings import Settings, default_data_dir
-
-
-async def _drain(sub) -> list[str]:  # type: ignore[no-untyped-def]
-    out = []
-    while True:
-        text, end = await sub.next()
-        out.append(text)
-        if end:
-            return out
-
-
-def test_hub_backlog_then_live_frames_in_order() -> None:
-    async def main() -> None:
-        hub = Hub()
-        hub.publish("f0")
-        n_stored, backlog, early = hub.subscribe(limit=100)
-        assert (n_stored, backlog) == (0, ["f0"])
-
-        def worker() -> None:
-            for i in range(1, 50):
-                hub.publish(f"f{i}")
-            hub.close("end")
-
-        t = threading.Thread(target=worker)
-        t.start()
-        got = await _drain(early)
-        t.join()
-        assert got == [f"f{i}" for i in range(1, 50)] + ["end"]
-        hub.persisted(30)  # the store has the first 30: the hub lets them go
-        n_stored, late_backlog, late = hub.subscribe(limit=1)  # after the end: backlog + end
-        assert n_stored == 30 and late_backlog == [f"f{i}" for i in range(30, 50)]
-        assert hub.n_frames == 50
-        assert await _drain(late) == ["end"]
-
-    asyncio.run(main())
-
-
-def test_hub_drops_a_full_subscriber_without_blocking_others() -> None:
-    async def main() -> None:
-        hub = Hub()
-        *_, slow = hub.subscribe(limit=3)
-        *_, fast = hub.subscribe(limit=1000)
-
-        def worker() -> None:  # publishing never waits for a reader
-            for i in range(20):
-                hub.publish(f"f{i}")
-            hub.close("end")
-
-        t = threading.Thread(target=worker)
-        t.start()
-        t.join()  # finished although nobody has read anything yet
-        got = await _drain(fast)  # the slow one never reads, the fast one still gets all
-        assert got == [f"f{i}" for i in range(20)] + ["end"]
-        with pytest.raises(SubscriberDropped):
-            await slow.next()
-
-    asyncio.run(main())
 
 
 def test_token_bucket() -> None:
