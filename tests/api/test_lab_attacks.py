@@ -35,6 +35,18 @@ HEAVY = {**LONG_SESSION, "max_episodes": 200, "scenario": {"duration": 900.0}}
 BIG_SIMULATION = {"plant": "catamaran", "scenario": {"duration": 999.0}}
 
 
+def _chain(n: int) -> dict[str, Any]:
+    """A stable n-state chain x_i' = -x_i + x_{i+1}/2 driven at its end, output x_1."""
+    a = [[-1.0 if i == j else (0.5 if j == i + 1 else 0.0) for j in range(n)] for i in range(n)]
+    b = [[1.0 if i == n - 1 else 0.0] for i in range(n)]
+    c = [[1.0 if j == 0 else 0.0 for j in range(n)]]
+    return {"type": "state-space", "A": a, "B": b, "C": c, "dt": 0.01}
+
+
+#: A simulation that computes for a while (50 states, 99 901 samples) but answers little.
+HEAVY_SIMULATION = {"plant": _chain(50), "scenario": {"duration": 999.0}}
+
+
 def stream_all(url: str, **kwargs: Any) -> list[dict[str, Any]]:
     with connect(url, open_timeout=30, **kwargs) as ws:
         return [orjson.loads(m) for m in ws]
@@ -197,26 +209,34 @@ def test_plant_list_is_not_queued_behind_simulations(
     lock = threading.Lock()
 
     def simulate() -> None:
-        with httpx.Client(base_url=server.url, timeout=300) as c:
-            assert c.post("/api/simulations", json=BIG_SIMULATION).status_code == 200
-        with lock:
-            finished.append(time.monotonic())
+        # the answer's headers come once the computation is done (the body is ready);
+        # uncompressed, so that what is counted is the computing, not gzip on the loop
+        with httpx.Client(base_url=server.url, timeout=300) as c, \
+                c.stream("POST", "/api/simulations", json=HEAVY_SIMULATION,
+                         headers={"Accept-Encoding": "identity"}) as r:
+            with lock:
+                finished.append(time.monotonic())
+            assert r.status_code == 200
+            r.read()
 
     with httpx.Client(base_url=server.url, timeout=300) as c:
-        assert c.post("/api/simulations", json={"plant": "catamaran"}).status_code == 200
-    threads = [threading.Thread(target=simulate) for _ in range(12)]
+        assert c.post("/api/simulations", json=HEAVY_SIMULATION).status_code == 200  # warm
+    threads = [threading.Thread(target=simulate) for _ in range(16)]
     for t in threads:
         t.start()
-    time.sleep(1.0)  # let the twelve reach the server and queue for the compute places
+    time.sleep(3.0)  # let the sixteen reach the server and queue for the compute places
     with httpx.Client(base_url=server.url, timeout=300) as c:
-        r = c.get("/api/plants")
+        with lock:
+            done_at_request = len(finished)
+        r = c.get("/api/plants", headers={"Accept-Encoding": "identity"})
         with lock:
             done_before = len(finished)
     for t in threads:
         t.join(300)
-    assert r.status_code == 200 and len(finished) == 12
-    # FIFO behind the compute places, the list came after at least ten of them
-    assert done_before <= 6
+    assert r.status_code == 200 and len(finished) == 16
+    # FIFO behind the two compute places, the list would have come after all those queued
+    # (about ten); on its own limiter, at most the two computing meanwhile finish first
+    assert done_before - done_at_request <= 3, (done_at_request, done_before)
     server.terminate()
 
 
