@@ -55,6 +55,8 @@ def test_v1_database_migrates_and_reads_everything(v1: Path, expected: dict[str,
         conn = sqlite3.connect(v1)
         assert conn.execute("PRAGMA user_version").fetchone()[0] == migrations.LATEST
         assert conn.execute("PRAGMA auto_vacuum").fetchone()[0] == 2
+        assert conn.execute("PRAGMA page_size").fetchone()[0] == 16384
+        assert conn.execute("PRAGMA journal_mode").fetchone()[0] == "wal"
         columns = {r[1] for r in conn.execute("PRAGMA table_info(sessions)")}
         assert "document" not in columns and "summary" not in columns  # no full copy kept
         conn.close()

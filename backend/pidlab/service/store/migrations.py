@@ -132,11 +132,26 @@ def _incremental_vacuum(conn: sqlite3.Connection) -> None:
     conn.execute("VACUUM")
 
 
+def _large_pages(conn: sqlite3.Connection) -> None:
+    """Version 5: 16 KiB pages (SQLite's default is 4 KiB).
+
+    An episode row carries its stream frame (about 16 kB), so with 4 KiB pages every row
+    spills into a chain of overflow pages; committing a 52-episode session took several
+    times longer than with 16 KiB pages (measured: ~10 ms against ~2 ms). The page size of
+    a WAL database can only change outside WAL mode, hence the round trip.
+    """
+    conn.execute("PRAGMA journal_mode = DELETE")
+    conn.execute("PRAGMA page_size = 16384")
+    conn.execute("VACUUM")
+    conn.execute("PRAGMA journal_mode = WAL")
+
+
 STEPS: tuple[Step, ...] = (
     Step(1, "initial schema", _initial),
     Step(2, "session setup and progress, no stored document", _setup_and_progress),
     Step(3, "saved result sizes", _result_sizes),
     Step(4, "incremental auto-vacuum", _incremental_vacuum, vacuum=True),
+    Step(5, "16 KiB pages", _large_pages, vacuum=True),
 )
 LATEST = STEPS[-1].version
 
