@@ -117,6 +117,19 @@ def time_session(client: httpx.Client, body: dict[str, object]) -> float:
     raise RuntimeError("session did not finish within 120 s")
 
 
+def time_session_stream(client: httpx.Client, ws_base: str, body: dict[str, object]) -> float:
+    """Seconds from POST until the session's stream delivers its ``end`` frame (no polling)."""
+    from websockets.sync.client import connect
+
+    start = time.perf_counter()
+    session_id = client.post("/api/sessions", json=body).json()["id"]
+    with connect(f"{ws_base}/api/sessions/{session_id}/stream", open_timeout=60) as ws:
+        for message in ws:
+            if '"type":"end"' in str(message):
+                return time.perf_counter() - start
+    raise RuntimeError("the stream closed without an end frame")
+
+
 def time_core_session(body: dict[str, object]) -> float:
     """Seconds the core alone takes for the session, in this process (no server)."""
     if str(REPO / "backend") not in sys.path:
@@ -141,6 +154,7 @@ def main() -> None:
     with running_server(PIDLAB_RATE="1000") as server, httpx.Client(base_url=server.url) as client:
         warm = time_session(client, body)  # first one: kernel load, probe, caches
         server_times = [time_session(client, body) for _ in range(args.repeats)]
+        stream_times = [time_session_stream(client, server.ws, body) for _ in range(args.repeats)]
     time_core_session(body)  # warm-up: kernel load in this process
     core_times = [time_core_session(body) for _ in range(args.repeats)]
     numpy_times = []
@@ -150,12 +164,15 @@ def main() -> None:
         numpy_times.append(time.perf_counter() - start)
     t_server, t_numpy = statistics.median(server_times), statistics.median(numpy_times)
     t_core = statistics.median(core_times)
+    t_stream = statistics.median(stream_times)
     print(f"first session through the server (warm-up):          {warm * 1e3:8.1f} ms")
     print(f"server session, POST → finished (median of {args.repeats}):     {t_server * 1e3:8.1f} ms")
     print(f"plain numpy loop, 52 episodes (median of {len(numpy_times)}):        {t_numpy * 1e3:8.1f} ms")
+    print(f"server session, POST → end frame on the stream (median): {t_stream * 1e3:8.1f} ms")
     print(f"core alone, in-process (median of {args.repeats}):            {t_core * 1e3:8.1f} ms")
     print(f"ratio numpy / server: {t_numpy / t_server:.1f}x (goal >= 20x)")
-    print(f"ratio server / core:  {t_server / t_core:.2f}x (goal <= 2x)")
+    print(f"ratio server / core:  {t_server / t_core:.2f}x polling GET every 5 ms, "
+          f"{t_stream / t_core:.2f}x by the stream (goal <= 2x)")
 
 
 if __name__ == "__main__":
