@@ -10,6 +10,7 @@ import re
 import socket
 from collections.abc import Callable
 from html.parser import HTMLParser
+from pathlib import Path
 
 import httpx
 import pytest
@@ -22,9 +23,16 @@ Serve = Callable[..., ServerProcess]
 
 
 @pytest.fixture
-def serve(pidlab_process: Callable[..., ServerProcess]) -> Serve:
-    """Start a ``pidlab serve`` process with the given ``PIDLAB_*`` variables."""
+def serve(pidlab_process: Callable[..., ServerProcess], tmp_path: Path) -> Serve:
+    """Start a ``pidlab serve`` process with the given ``PIDLAB_*`` variables.
+
+    Each gets its own data directory: one server per directory (a second is refused).
+    """
+    started = [0]
+
     def start(**env: str) -> ServerProcess:
+        started[0] += 1
+        env.setdefault("data_dir", str(tmp_path / f"data-{started[0]}"))
         return pidlab_process(**{f"PIDLAB_{k.upper()}": v for k, v in env.items()}).start()
     return start
 
