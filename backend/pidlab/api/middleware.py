@@ -10,6 +10,7 @@ from starlette.datastructures import Headers, MutableHeaders
 from starlette.requests import cookie_parser
 from starlette.types import ASGIApp, Message, Receive, Scope, Send
 
+from pidlab.api.problems import retry_after_header
 from pidlab.api.security import (
     HostCheck,
     ProxyTrust,
@@ -25,7 +26,7 @@ from pidlab.service.identity import (
     Credentials,
     Identity,
 )
-from pidlab.service.limits import GuessLimiter, RateLimiter
+from pidlab.service.limits import GuessLimiter, RateLimiter, retry_after_seconds
 from pidlab.service.settings import Settings
 
 IDENTITY_SCOPE_KEY = "pidlab.identity"
@@ -72,10 +73,6 @@ class Refusal:
     headers: dict[str, str]
 
 
-def _retry(wait: float) -> int:
-    return max(1, int(wait + 0.999))
-
-
 class Gate:
     """The server's door policy, shared by the middleware and the access routes.
 
@@ -102,19 +99,19 @@ class Gate:
         wait = self.guesses.wait(address, ident)
         if wait <= 0:
             return None
-        retry = _retry(wait)
+        retry = retry_after_seconds(wait)
         return Refusal(429, f"Too many wrong codes; try again in {retry} s.",
-                       {"Retry-After": str(retry)})
+                       retry_after_header(wait))
 
     def mint(self, address: str) -> tuple[str, str] | Refusal:
         """A new identity and its cookie value, or 429 when the address made too many."""
         wait = self.new_identities.acquire(address)
         if wait > 0:
-            retry = _retry(wait)
+            retry = retry_after_seconds(wait)
             return Refusal(429, (
                 "Too many new visitors from your network address right now; "
                 f"try again in {retry} s (a browser that keeps its cookies needs this once)."),
-                {"Retry-After": str(retry)})
+                retry_after_header(wait))
         return self.credentials.new_identity()
 
     def identify(self, scope: Scope, *, mint: Mint) -> tuple[Identity, str | None] | Refusal:
@@ -162,12 +159,12 @@ class Gate:
         wait = self.requests.acquire(identity.id if known else f"addr:{identity.address}")
         if wait <= 0:
             return None
-        retry = _retry(wait)
+        retry = retry_after_seconds(wait)
         rate = self.settings.rate
         return Refusal(429, (
             f"Too many requests: at most {rate:g} per second "
             f"(bursts of {self.settings.bucket_size:g}). Try again in {retry} s."),
-            {"Retry-After": str(retry)})
+            retry_after_header(wait))
 
 
 async def _send_json(send: Send, status: int, content: Any,

@@ -25,7 +25,8 @@ class RawJSONResponse(_StarletteJSON):
     """Already-encoded JSON (encoded off the event loop, or served as stored)."""
 
     def render(self, content: Any) -> bytes:
-        assert isinstance(content, bytes)
+        if not isinstance(content, bytes):
+            raise TypeError(f"RawJSONResponse takes encoded bytes, not {type(content).__name__}")
         return content
 
 

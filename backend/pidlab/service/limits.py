@@ -8,13 +8,18 @@ from collections import OrderedDict
 from collections.abc import Callable
 
 
+def retry_after_seconds(wait: float) -> int:
+    """A wait in seconds as ``Retry-After`` says it: whole seconds, rounded up, at least 1."""
+    return max(1, math.ceil(wait))
+
+
 class LimitExceeded(Exception):
     """A limit was hit: answer 429 with ``Retry-After`` and this sentence."""
 
     def __init__(self, message: str, retry_after: float) -> None:
         super().__init__(message)
         self.message = message
-        self.retry_after = max(1, math.ceil(retry_after))
+        self.retry_after = retry_after_seconds(retry_after)
 
 
 class RateLimiter:

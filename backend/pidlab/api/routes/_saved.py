@@ -10,8 +10,8 @@ from starlette.concurrency import run_in_threadpool
 from starlette.responses import Response
 
 from pidlab.api.deps import CoreRunner
-from pidlab.api.errors import problem
 from pidlab.api.present import iso, owner_names
+from pidlab.api.problems import Forbidden, NotFound
 from pidlab.api.responses import JSONResponse, RawJSONResponse
 from pidlab.contract.plants import plant_label
 from pidlab.contract.requests import ProbeRequest, SimulationRequest
@@ -88,7 +88,7 @@ async def fetch(kind: ResultKind, result_id: str, store: Store) -> Response:
     """One saved result exactly as it was returned, or 404."""
     found = await run_in_threadpool(store.results.get, kind, result_id)
     if found is None:
-        return problem(404, f"no saved {kind} with this id")
+        raise NotFound(f"no saved {kind} with this id")
     return RawJSONResponse(found[1].encode())
 
 
@@ -101,8 +101,8 @@ async def delete(kind: ResultKind, result_id: str, store: Store, identity: Ident
     """Delete a saved result: its owner or an instructor only."""
     owner = await run_in_threadpool(store.results.owner, kind, result_id)
     if owner is None:
-        return problem(404, f"no saved {kind} with this id")
+        raise NotFound(f"no saved {kind} with this id")
     if owner != identity.id and not identity.instructor:
-        return problem(403, f"only the person who saved this {kind} may delete it")
+        raise Forbidden(f"only the person who saved this {kind} may delete it")
     await run_in_threadpool(_delete, store, kind, result_id)
     return Response(status_code=204)

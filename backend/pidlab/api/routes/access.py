@@ -12,8 +12,9 @@ from starlette.concurrency import run_in_threadpool
 from starlette.responses import Response
 
 from pidlab.api.deps import CredentialsDep, IdentityDep, StoreDep
-from pidlab.api.errors import problem
+from pidlab.api.errors import located
 from pidlab.api.middleware import Gate, Refusal, cookie_header, is_https
+from pidlab.api.problems import ApiProblem, Conflict, Unauthorized
 from pidlab.api.responses import JSONResponse
 from pidlab.api.schemas import AccessRequest, Me, NameRequest, Problem
 from pidlab.service.identity import (
@@ -45,8 +46,8 @@ def _me(store: Store, credentials: Credentials, identity: Identity) -> dict[str,
     }
 
 
-def _refusal(refusal: Refusal) -> Response:
-    return problem(refusal.status, refusal.detail, refusal.headers)
+def _refusal(refusal: Refusal) -> ApiProblem:
+    return ApiProblem(refusal.detail, refusal.headers, status=refusal.status)
 
 
 @router.post("/access", status_code=204, response_class=Response,
@@ -60,20 +61,20 @@ async def access(body: AccessRequest, request: Request, credentials: Credentials
     ident = identity.id or None
     refusal = gate.guess_refusal(identity.address, ident)
     if refusal is not None:
-        return _refusal(refusal)
+        raise _refusal(refusal)
     token = credentials.check_code(body.code, body.role)
     if token is None:
         gate.guesses.failed(identity.address, ident)
         if body.role == "instructor" and not credentials.instructor_enabled:
-            return problem(401, "this server has no instructor code configured")
+            raise Unauthorized("this server has no instructor code configured")
         what = "instructor code" if body.role == "instructor" else "access code"
-        return problem(401, f"that is not the {what}")
+        raise Unauthorized(f"that is not the {what}")
     secure = is_https(request.scope)
     response = Response(status_code=204)
     if identity.id == NO_IDENTITY:  # the first request past the code: now an identity
         minted = gate.mint(identity.address)
         if isinstance(minted, Refusal):
-            return _refusal(minted)
+            raise _refusal(minted)
         response.headers.append("set-cookie", cookie_header(ID_COOKIE, minted[1], secure=secure))
     name = ACCESS_COOKIE if body.role == "student" else INSTRUCTOR_COOKIE
     response.headers.append("set-cookie", cookie_header(
@@ -132,20 +133,20 @@ async def set_name(body: NameRequest, store: StoreDep, credentials: CredentialsD
                    identity: IdentityDep) -> Response:
     """Set the display name the instructor's view shows (null or empty clears it)."""
     if not identity.authorized or identity.id == NO_IDENTITY:
-        return problem(401, "this server needs the access code: send it to POST /api/access")
+        raise Unauthorized("this server needs the access code: send it to POST /api/access")
     name = clean_name(body.name)
     if name is None:
         await run_in_threadpool(store.names.set, identity.id, None, now=time.time())
     else:
         key = name_key(name)
         if key in RESERVED_NAMES or key.endswith("(staff)") or _LABEL_RE.match(key):
-            return JSONResponse({"detail": [{
+            return located([{
                 "loc": ["body", "name"], "type": "value_error",
                 "msg": f"name: {name!r} is reserved (it would pass for staff or for "
                        "another student's label); choose another",
-            }]}, status_code=422)
+            }])
         claimed = await run_in_threadpool(store.names.claim, identity.id, name, name_key,
                                           now=time.time())
         if not claimed:
-            return problem(409, f"the name {name!r} is already taken; choose another")
+            raise Conflict(f"the name {name!r} is already taken; choose another")
     return JSONResponse(await run_in_threadpool(_me, store, credentials, identity))

@@ -6,7 +6,7 @@ from fastapi import APIRouter, Request
 from starlette.responses import Response
 
 from pidlab.api.deps import CoreDep
-from pidlab.api.errors import problem
+from pidlab.api.problems import NotFound
 from pidlab.api.responses import JSONResponse
 from pidlab.api.schemas import DescribeRequest, PlantDocument, PlantSummary, Problem
 from pidlab.contract.messages import errors_of
@@ -35,7 +35,7 @@ async def get_plant(plant_id: str, request: Request, core: CoreDep) -> Response:
     try:
         doc = await core.read(catalog.describe_plant, plant_id, params)
     except UnknownPlantError as err:
-        return problem(404, err.msg)
+        raise NotFound(err.msg) from None
     except PidlabError as err:  # a parameter's error: the query string holds the params
         if err.loc[:1] == ("params",):
             err.loc = err.loc[1:]

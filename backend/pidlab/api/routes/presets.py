@@ -15,7 +15,7 @@ from fastapi import APIRouter
 from starlette.responses import Response
 
 import pidlab
-from pidlab.api.errors import problem
+from pidlab.api.problems import NotFound
 from pidlab.api.responses import JSONResponse
 from pidlab.api.schemas import Problem, ResponseModel
 from pidlab.encoding import loads
@@ -80,4 +80,4 @@ async def get_preset(preset_id: str) -> Response:
     for preset in _presets():
         if preset["id"] == preset_id:
             return JSONResponse(preset)
-    return problem(404, f"no preset {preset_id!r}; GET /api/presets lists them")
+    raise NotFound(f"no preset {preset_id!r}; GET /api/presets lists them")

@@ -11,8 +11,8 @@ from starlette.concurrency import run_in_threadpool
 from starlette.responses import Response
 
 from pidlab.api.deps import CoreDep, CredentialsDep, IdentityDep, ManagerDep
-from pidlab.api.errors import problem
 from pidlab.api.present import iso, owner_names, session_document
+from pidlab.api.problems import Conflict, Forbidden, NotFound
 from pidlab.api.responses import JSONResponse, RawJSONResponse, download
 from pidlab.api.schemas import (
     Problem,
@@ -109,7 +109,7 @@ async def get_session(session_id: str, manager: ManagerDep, credentials: Credent
     """The session document: episodes so far, best gains, convergence, comparison."""
     found = await run_in_threadpool(_document, manager, credentials, identity, session_id)
     if found is None:
-        return problem(404, _NO_SUCH)
+        raise NotFound(_NO_SUCH)
     return RawJSONResponse(found[1])
 
 
@@ -120,13 +120,13 @@ async def stop_session(session_id: str, manager: ManagerDep, credentials: Creden
     """Stop a session between episodes (a queued one at once); its owner only."""
     view = await run_in_threadpool(manager.view, session_id)
     if view is None:
-        return problem(404, _NO_SUCH)
+        raise NotFound(_NO_SUCH)
     if view.owner != identity.id:
-        return problem(403, "only the person who started this session may stop it")
+        raise Forbidden("only the person who started this session may stop it")
     await run_in_threadpool(manager.stop, session_id)
     found = await run_in_threadpool(_document, manager, credentials, identity, session_id)
     if found is None:  # deleted meanwhile
-        return problem(404, _NO_SUCH)
+        raise NotFound(_NO_SUCH)
     return RawJSONResponse(found[1])
 
 
@@ -136,10 +136,10 @@ async def delete_session(session_id: str, manager: ManagerDep, identity: Identit
     """Delete a session and its episodes (its owner, or an instructor)."""
     owner = await run_in_threadpool(manager.store.sessions.owner, session_id)
     if owner is None:
-        return problem(404, _NO_SUCH)
+        raise NotFound(_NO_SUCH)
     if owner != identity.id and not identity.instructor:
-        return problem(403, "only the person who started this session (or an instructor) may "
-                            "delete it")
+        raise Forbidden("only the person who started this session (or an instructor) may "
+                        "delete it")
     await run_in_threadpool(manager.delete, session_id)
     return Response(status_code=204)
 
@@ -194,7 +194,7 @@ def _export(manager: SessionManager, credentials: Credentials, identity: Identit
             session_id: str, fmt: str, what: str) -> Response:
     view = manager.view(session_id)
     if view is None:
-        return problem(404, _NO_SUCH)
+        raise NotFound(_NO_SUCH)
     stem = f"pidlab-session-{session_id[:8]}"
     if fmt == "json":
         doc = session_document(view, identity, _owner(manager.store, credentials, view.owner))
@@ -205,10 +205,10 @@ def _export(manager: SessionManager, credentials: Credentials, identity: Identit
     trajectory = manager.store.sessions.best_trajectory(session_id)
     if trajectory is None:
         if not SessionStatus(view.status).terminal:
-            return problem(409, "the best episode's trajectory is saved when the session ends; "
-                                "export it then")
-        return problem(409, "this session has no saved trajectory (it ran no episode, or the "
-                            "server stopped before it ended)")
+            raise Conflict("the best episode's trajectory is saved when the session ends; "
+                           "export it then")
+        raise Conflict("this session has no saved trajectory (it ran no episode, or the "
+                       "server stopped before it ended)")
     outputs, inputs = _signal_names(view, trajectory)
     return download(trajectory_csv(trajectory, outputs, inputs), f"{stem}-best-trajectory.csv",
                     "text/csv; charset=utf-8")

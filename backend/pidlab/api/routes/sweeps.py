@@ -24,9 +24,9 @@ from starlette.responses import Response
 from starlette.websockets import WebSocketDisconnect
 
 from pidlab.api.deps import CoreDep, IdentityDep
-from pidlab.api.errors import problem
 from pidlab.api.middleware import IDENTITY_SCOPE_KEY
 from pidlab.api.present import iso
+from pidlab.api.problems import Conflict, Forbidden, NotFound
 from pidlab.api.responses import JSONResponse, RawJSONResponse, download
 from pidlab.api.routes.stream import (
     CLOSE_FORBIDDEN_ORIGIN,
@@ -145,7 +145,7 @@ async def _create(request: Request, kind: str, body: dict[str, Any], identity: I
 async def _get(request: Request, kind: str, job_id: str, identity: Identity) -> Response:
     job = _grid(request.app).get(job_id, kind)
     if job is None:
-        return problem(404, f"no {_KIND_NAME[kind]} with this id")
+        raise NotFound(f"no {_KIND_NAME[kind]} with this id")
     return RawJSONResponse(await run_in_threadpool(_document, job, identity))
 
 
@@ -153,10 +153,10 @@ async def _stop(request: Request, kind: str, job_id: str, identity: Identity, fo
     grid = _grid(request.app)
     job = grid.get(job_id, kind)
     if job is None:
-        return problem(404, f"no {_KIND_NAME[kind]} with this id")
+        raise NotFound(f"no {_KIND_NAME[kind]} with this id")
     if job.owner != identity.id and not identity.instructor:
-        return problem(403, f"only the person who started this {_KIND_NAME[kind]} (or an "
-                            "instructor) may stop or delete it")
+        raise Forbidden(f"only the person who started this {_KIND_NAME[kind]} (or an "
+                        "instructor) may stop or delete it")
     if forget:
         await run_in_threadpool(grid.delete, job_id)
         return Response(status_code=204)
@@ -213,13 +213,13 @@ def _has_pyarrow() -> bool:
 async def _export(request: Request, kind: str, job_id: str, identity: Identity, fmt: str) -> Response:
     job = _grid(request.app).get(job_id, kind)
     if job is None:
-        return problem(404, f"no {_KIND_NAME[kind]} with this id")
+        raise NotFound(f"no {_KIND_NAME[kind]} with this id")
     stem = f"pidlab-{kind}-{job_id[:8]}"
     if fmt == "json":
         return download(await run_in_threadpool(_document, job, identity), f"{stem}.json",
                         "application/json")
     if fmt == "parquet" and not _has_pyarrow():
-        return problem(409, "Parquet export needs pyarrow installed on the server; use format=csv")
+        raise Conflict("Parquet export needs pyarrow installed on the server; use format=csv")
     cols, rows = await run_in_threadpool(table, job)
     if fmt == "parquet":
         return download(await run_in_threadpool(_parquet, cols, rows), f"{stem}.parquet",

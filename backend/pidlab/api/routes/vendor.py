@@ -16,7 +16,7 @@ from starlette.concurrency import run_in_threadpool
 from starlette.responses import Response
 
 import pidlab
-from pidlab.api.errors import problem
+from pidlab.api.problems import NotFound
 
 router = APIRouter(prefix="/vendor", tags=["vendor"], include_in_schema=False)
 
@@ -75,7 +75,7 @@ async def vendored(name: str, request: Request) -> Response:
     """A vendored library, so the page needs no CDN."""
     asset = _asset(name)
     if asset is None:
-        return problem(404, f"no vendored file {name!r}")
+        raise NotFound(f"no vendored file {name!r}")
     await run_in_threadpool(asset.load)
     media = next((t for ext, t in _TYPES.items() if name.endswith(ext)), "application/octet-stream")
     headers = {"ETag": asset.etag, "Cache-Control": CACHE_CONTROL, "Vary": "Accept-Encoding"}
