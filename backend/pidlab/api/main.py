@@ -66,7 +66,7 @@ class FrontendFiles(StaticFiles):
 def _warm_up() -> None:
     try:
         jobs.warmup()
-    except Exception:  # a failed warm-up only costs the first user some seconds
+    except Exception:  # deliberate barrier: a failed warm-up only costs the first user some seconds
         log.exception("engine warm-up failed")
 
 

@@ -14,9 +14,10 @@ import asyncio
 import contextlib
 import csv
 import io
+from dataclasses import dataclass
 from typing import Annotated, Any, Literal
 
-from fastapi import APIRouter, FastAPI, Query, WebSocket
+from fastapi import APIRouter, FastAPI, Path, Query, WebSocket
 from pydantic import BaseModel, ConfigDict, Field
 from starlette.concurrency import run_in_threadpool
 from starlette.requests import Request
@@ -284,81 +285,75 @@ _EXPORT: dict[int | str, dict[str, Any]] = {200: {"description": "the table as a
            404: {"model": GridProblem}, 409: {"model": GridProblem}}
 
 
-@router.post("/api/sweeps", status_code=202, response_model=JobCreated,
-             responses={429: {"model": GridProblem}})
-async def create_sweep(body: SweepRequest, request: Request, identity: IdentityDep,
-                       core: CoreDep) -> Response:
-    """Start a sweep: one learning session per grid point, on the cluster."""
-    return await _create(request, "sweep", _body(body), identity, core)
+@dataclass(frozen=True)
+class _GridRoutes:
+    """What the sweep and the robustness route sets differ in."""
+
+    kind: str  # "sweep" or "robustness": the job kind and the route names
+    path: str  # "/api/sweeps"
+    id_name: str  # the path parameter: "sweep_id"
+    request: type[BaseModel]
+    docs: dict[str, str]  # the description of each route, by action
 
 
-@router.get("/api/sweeps/{sweep_id}", responses={404: {"model": GridProblem}})
-async def get_sweep(sweep_id: str, request: Request, identity: IdentityDep) -> Response:
-    """The sweep so far: status, points done, one row per finished point."""
-    return await _get(request, "sweep", sweep_id, identity)
+def _grid_routes(r: _GridRoutes) -> None:
+    """Create, read, stop, delete, export and stream one kind of grid job."""
+    job_id = Annotated[str, Path(alias=r.id_name)]
+    item = f"{r.path}/{{{r.id_name}}}"
+
+    async def create(body: Any, request: Request, identity: IdentityDep,
+                     core: CoreDep) -> Response:
+        return await _create(request, r.kind, _body(body), identity, core)
+
+    async def get(item_id: str, request: Request, identity: IdentityDep) -> Response:
+        return await _get(request, r.kind, item_id, identity)
+
+    async def stop(item_id: str, request: Request, identity: IdentityDep) -> Response:
+        return await _stop(request, r.kind, item_id, identity, forget=False)
+
+    async def delete(item_id: str, request: Request, identity: IdentityDep) -> Response:
+        return await _stop(request, r.kind, item_id, identity, forget=True)
+
+    async def export(item_id: str, request: Request, identity: IdentityDep,
+                     format: Fmt = "csv") -> Response:
+        return await _export(request, r.kind, item_id, identity, format)
+
+    async def stream(websocket: WebSocket, item_id: str) -> None:
+        await _stream(websocket, r.kind, item_id)
+
+    # FastAPI reads the body's model and the path parameter's name from the signature.
+    create.__annotations__["body"] = r.request
+    for endpoint in (get, stop, delete, export, stream):
+        endpoint.__annotations__["item_id"] = job_id
+    d = r.docs
+    router.add_api_route(r.path, create, methods=["POST"], status_code=202,
+                         response_model=JobCreated, responses={429: {"model": GridProblem}},
+                         name=f"create_{r.kind}", description=d["create"])
+    router.add_api_route(item, get, methods=["GET"], responses={404: {"model": GridProblem}},
+                         name=f"get_{r.kind}", description=d["get"])
+    router.add_api_route(f"{item}/stop", stop, methods=["POST"], responses=_ERRORS,
+                         name=f"stop_{r.kind}", description=d["stop"])
+    router.add_api_route(item, delete, methods=["DELETE"], status_code=204,
+                         response_class=Response, responses=_ERRORS,
+                         name=f"delete_{r.kind}", description=d["delete"])
+    router.add_api_route(f"{item}/export", export, methods=["GET"], response_class=Response,
+                         responses=_EXPORT, name=f"export_{r.kind}", description=d["export"])
+    router.add_api_websocket_route(f"{item}/stream", stream, name=f"stream_{r.kind}")
 
 
-@router.post("/api/sweeps/{sweep_id}/stop", responses=_ERRORS)
-async def stop_sweep(sweep_id: str, request: Request, identity: IdentityDep) -> Response:
-    """Cancel the outstanding points; the finished ones are kept."""
-    return await _stop(request, "sweep", sweep_id, identity, forget=False)
-
-
-@router.delete("/api/sweeps/{sweep_id}", status_code=204, response_class=Response,
-               responses=_ERRORS)
-async def delete_sweep(sweep_id: str, request: Request, identity: IdentityDep) -> Response:
-    """Cancel the sweep and forget it."""
-    return await _stop(request, "sweep", sweep_id, identity, forget=True)
-
-
-@router.get("/api/sweeps/{sweep_id}/export", response_class=Response, responses=_EXPORT)
-async def export_sweep(sweep_id: str, request: Request, identity: IdentityDep,
-                       format: Fmt = "csv") -> Response:
-    """The table: one row per point, one column per axis, metric, channel and gain entry."""
-    return await _export(request, "sweep", sweep_id, identity, format)
-
-
-@router.websocket("/api/sweeps/{sweep_id}/stream")
-async def stream_sweep(websocket: WebSocket, sweep_id: str) -> None:
-    """Points so far, then each as it finishes, then ``end``."""
-    await _stream(websocket, "sweep", sweep_id)
-
-
-@router.post("/api/robustness", status_code=202, response_model=JobCreated,
-             responses={429: {"model": GridProblem}})
-async def create_robustness(body: RobustnessRequest, request: Request, identity: IdentityDep,
-                            core: CoreDep) -> Response:
-    """Start a robustness Monte Carlo on the cluster."""
-    return await _create(request, "robustness", _body(body), identity, core)
-
-
-@router.get("/api/robustness/{study_id}", responses={404: {"model": GridProblem}})
-async def get_robustness(study_id: str, request: Request, identity: IdentityDep) -> Response:
-    """The study so far: rows per (controller, scenario, sample) and per-controller summaries."""
-    return await _get(request, "robustness", study_id, identity)
-
-
-@router.post("/api/robustness/{study_id}/stop", responses=_ERRORS)
-async def stop_robustness(study_id: str, request: Request, identity: IdentityDep) -> Response:
-    """Cancel the outstanding samples; the finished ones are kept."""
-    return await _stop(request, "robustness", study_id, identity, forget=False)
-
-
-@router.delete("/api/robustness/{study_id}", status_code=204, response_class=Response,
-               responses=_ERRORS)
-async def delete_robustness(study_id: str, request: Request, identity: IdentityDep) -> Response:
-    """Cancel the study and forget it."""
-    return await _stop(request, "robustness", study_id, identity, forget=True)
-
-
-@router.get("/api/robustness/{study_id}/export", response_class=Response, responses=_EXPORT)
-async def export_robustness(study_id: str, request: Request, identity: IdentityDep,
-                            format: Fmt = "csv") -> Response:
-    """The table: one row per controller, scenario and sample."""
-    return await _export(request, "robustness", study_id, identity, format)
-
-
-@router.websocket("/api/robustness/{study_id}/stream")
-async def stream_robustness(websocket: WebSocket, study_id: str) -> None:
-    """Rows so far, then each sample's rows as they finish, then ``end``."""
-    await _stream(websocket, "robustness", study_id)
+_grid_routes(_GridRoutes("sweep", "/api/sweeps", "sweep_id", SweepRequest, {
+    "create": "Start a sweep: one learning session per grid point, on the cluster.",
+    "get": "The sweep so far: status, points done, one row per finished point.",
+    "stop": "Cancel the outstanding points; the finished ones are kept.",
+    "delete": "Cancel the sweep and forget it.",
+    "export": "The table: one row per point, one column per axis, metric, channel and gain "
+              "entry.",
+}))
+_grid_routes(_GridRoutes("robustness", "/api/robustness", "study_id", RobustnessRequest, {
+    "create": "Start a robustness Monte Carlo on the cluster.",
+    "get": "The study so far: rows per (controller, scenario, sample) and per-controller "
+           "summaries.",
+    "stop": "Cancel the outstanding samples; the finished ones are kept.",
+    "delete": "Cancel the study and forget it.",
+    "export": "The table: one row per controller, scenario and sample.",
+}))

@@ -88,34 +88,48 @@ class StateSpacePlant(Plant):
         return np.asarray(x, dtype=float)
 
     def defaults(self) -> dict[str, Any]:
-        n, p, q = self.n_states, self.n_inputs, self.n_outputs
-        c = self._model.C
-        duration = 1000 * self.dt
-        return {
-            "scenario": {
-                "duration": duration,
-                "control_start": 0.0,
-                "x0": [0.0] * n,
-                "u0": [0.0] * p,
-                "reference": [1.0] * q,
-                "disturbance": {"type": "none"},
-                "noise_std": [0.0] * q,
-                "seed": 0,
-            },
-            "scenario_name": "unit-step-reference",
-            "probe": {
-                "u0": [0.0] * p,
-                "delta_u": [1.0] * p,
-                "settle_time": 10 * self.dt,
-                "spacing": 100 * self.dt,
-            },
-            "session": {
-                "weights": {"W_P": [1.0] * q, "W_I": [0.0] * q, "W_D": [0.0] * q},
-                "eta": 1.0,
-                "max_episodes": 52,
-            },
-            "lqr": {"type": "lqr", "Q": (c.T @ c + 1e-3 * np.eye(n)).tolist(), "R": np.eye(p).tolist()},
-        }
+        return linear_defaults(self.n_states, self.n_inputs, self.n_outputs, self.dt,
+                               self._model.C)
+
+
+def linear_defaults(n: int, p: int, q: int, dt: float, c: np.ndarray, *, span: int = 0,
+                    lqr_design: str | None = None) -> dict[str, Any]:
+    """The defaults of a linear plant with ``n`` states, ``p`` inputs, ``q`` outputs ``y = c x``.
+
+    A unit step on every reference, a probe pulsing each input by 1, the P-only
+    weights and an LQR with ``Q = cᵀc + 10⁻³ I``. ``span``: the longest input delay
+    in samples, added to the run and twice to the probe's spacing.
+    """
+    lqr: dict[str, Any] = {"type": "lqr"}
+    if lqr_design is not None:
+        lqr["design"] = lqr_design
+    lqr["Q"] = (c.T @ c + 1e-3 * np.eye(n)).tolist()
+    lqr["R"] = np.eye(p).tolist()
+    return {
+        "scenario": {
+            "duration": (1000 + span) * dt,
+            "control_start": 0.0,
+            "x0": [0.0] * n,
+            "u0": [0.0] * p,
+            "reference": [1.0] * q,
+            "disturbance": {"type": "none"},
+            "noise_std": [0.0] * q,
+            "seed": 0,
+        },
+        "scenario_name": "unit-step-reference",
+        "probe": {
+            "u0": [0.0] * p,
+            "delta_u": [1.0] * p,
+            "settle_time": 10 * dt,
+            "spacing": (100 + 2 * span) * dt,
+        },
+        "session": {
+            "weights": {"W_P": [1.0] * q, "W_I": [0.0] * q, "W_D": [0.0] * q},
+            "eta": 1.0,
+            "max_episodes": 52,
+        },
+        "lqr": lqr,
+    }
 
 
 def _signals(names: list[str] | None, count: int, prefix: str, field: str) -> tuple[Signal, ...]:

@@ -34,7 +34,7 @@ from pidlab.contract.messages import validate
 from pidlab.contract.plants import TransferFunctionSpec
 from pidlab.core.errors import ParameterError
 from pidlab.core.plants.base import KernelModel, LinearModel, Plant, Signal
-from pidlab.core.plants.state_space import MAX_ENTRY
+from pidlab.core.plants.state_space import MAX_ENTRY, linear_defaults
 
 #: A delay within this many samples (relative) of a whole number counts as whole.
 WHOLE_TOL = 1e-9
@@ -190,35 +190,8 @@ class TransferFunctionPlant(Plant):
         return np.asarray(x, dtype=float)
 
     def defaults(self) -> dict[str, Any]:
-        n, p, q = self.n_states, self.n_inputs, self.n_outputs
-        h = self._h
-        span = int(self.delay_samples.max())
-        return {
-            "scenario": {
-                "duration": (1000 + span) * self.dt,
-                "control_start": 0.0,
-                "x0": [0.0] * n,
-                "u0": [0.0] * p,
-                "reference": [1.0] * q,
-                "disturbance": {"type": "none"},
-                "noise_std": [0.0] * q,
-                "seed": 0,
-            },
-            "scenario_name": "unit-step-reference",
-            "probe": {
-                "u0": [0.0] * p,
-                "delta_u": [1.0] * p,
-                "settle_time": 10 * self.dt,
-                "spacing": (100 + 2 * span) * self.dt,
-            },
-            "session": {
-                "weights": {"W_P": [1.0] * q, "W_I": [0.0] * q, "W_D": [0.0] * q},
-                "eta": 1.0,
-                "max_episodes": 52,
-            },
-            "lqr": {"type": "lqr", "design": "discrete",
-                    "Q": (h.T @ h + 1e-3 * np.eye(n)).tolist(), "R": np.eye(p).tolist()},
-        }
+        return linear_defaults(self.n_states, self.n_inputs, self.n_outputs, self.dt, self._h,
+                               span=int(self.delay_samples.max()), lqr_design="discrete")
 
 
 Element = tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]
