@@ -129,14 +129,14 @@ async def stream(websocket: WebSocket, session_id: str) -> None:
     except _TooSlow:
         log.info("stream %s: a send took over %g s; closing", session_id[:8],
                  settings.stream_send_timeout)
-        with contextlib.suppress(BaseException):
+        with contextlib.suppress(OSError, RuntimeError, WebSocketDisconnect):  # gone or stuck
             await asyncio.wait_for(websocket.close(code=CLOSE_TOO_SLOW, reason="too slow"), 1.0)
     except RuntimeError as exc:  # sending on a socket the client already closed
         log.debug("stream %s ended: %s", session_id[:8], exc)
     finally:
         limit.close(identity.id)
         gone.cancel()
-        with contextlib.suppress(BaseException):
+        with contextlib.suppress(BaseException):  # deliberate: how the cancelled helper ended
             await gone
 
 

@@ -268,12 +268,12 @@ async def _stream(websocket: WebSocket, kind: str, job_id: str) -> None:
     except (WebSocketDisconnect, RuntimeError):
         pass
     except SubscriberDropped:
-        with contextlib.suppress(Exception):
+        with contextlib.suppress(OSError, RuntimeError, WebSocketDisconnect):  # already gone
             await websocket.close(code=1013, reason="too slow: reconnect, or read GET instead")
     finally:
         job.hub.unsubscribe(sub)
         watcher.cancel()
-        with contextlib.suppress(BaseException):
+        with contextlib.suppress(BaseException):  # deliberate: how the cancelled helper ended
             await watcher
 
 
