@@ -51,10 +51,21 @@ def dumps(obj: Any, *, indent: bool = False) -> bytes:
 
     orjson alone would silently write ``null`` for them; pidlab's contract is that
     every number it returns is finite, so a non-finite value is a bug to surface.
+    The bytes are exactly orjson's.
     """
-    _check(obj, "")
-    return orjson.dumps(obj, default=_default,
-                        option=_OPTIONS | (orjson.OPT_INDENT_2 if indent else 0))
+    try:
+        text = orjson.dumps(obj, default=_default,
+                            option=_OPTIONS | (orjson.OPT_INDENT_2 if indent else 0))
+    except TypeError:  # unserialisable: a non-finite number still takes precedence
+        _check(obj, "")
+        raise
+    # orjson writes every NaN and infinity (Python, numpy scalar or array) as ``null``, so
+    # output without ``null`` is all finite and needs no walk: an episode frame (~100 µs
+    # of walking, more than orjson's own encoding) is checked for free. Output with a
+    # ``null`` (a None, or the word in a string) is walked to tell which it is.
+    if b"null" in text:
+        _check(obj, "")
+    return text
 
 
 def loads(data: bytes | str) -> Any:
