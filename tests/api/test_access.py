@@ -76,7 +76,8 @@ def test_access_code_gates_the_stream(serve: Callable[..., LiveServer]) -> None:
 
 
 def test_wrong_codes_are_rate_limited(serve: Callable[..., LiveServer]) -> None:
-    server = serve(access_code=CODE, instructor_code=TEACHER)
+    # an hour per wrong code, so that no guess comes back while a slow machine runs the test
+    server = serve(access_code=CODE, instructor_code=TEACHER, guess_interval=3600.0)
     student = server.client(headers={"X-Access-Code": CODE})  # has an identity
     statuses = [student.post("/api/access", json={"code": f"guess-{i}", "role": "instructor"}
                              ).status_code for i in range(12)]
