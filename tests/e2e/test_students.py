@@ -264,7 +264,10 @@ def test_a_queued_session_shows_its_place_in_line(browser: object, start_server:
     busy.get_by_label("η (learning rate)").fill("0.05")
     _start(busy, episodes=1000)
     expect(busy.get_by_role("status")).to_have_text("running", timeout=30_000)
-    ctx2, page, _ = new_page(browser, srv.url)
+    # The same student (same cookies) starts a second, light session in another tab: one
+    # running session per owner, so it waits. (A classmate's light session would not: the
+    # scheduler's express place runs it at once, which test_lab_attacks checks.)
+    page = ctx1.new_page()  # type: ignore[attr-defined]
     open_lab(page, Recorder())
     _start(page, episodes=2)
     expect(page.get_by_role("status")).to_have_text("queued")
@@ -278,7 +281,6 @@ def test_a_queued_session_shows_its_place_in_line(browser: object, start_server:
     busy.get_by_role("button", name="Stop", exact=True).click()
     _wait_end(page)
     expect(page.locator("[data-queue]")).to_have_text("")
-    ctx2.close()  # type: ignore[attr-defined]
     ctx1.close()  # type: ignore[attr-defined]
 
 

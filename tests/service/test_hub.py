@@ -4,10 +4,21 @@ from __future__ import annotations
 
 import asyncio
 import threading
+from collections.abc import Callable, Coroutine
+from concurrent.futures import ThreadPoolExecutor
+from typing import Any
 
 import pytest
 
 from pidlab.service.hub import Hub, StreamLimit, SubscriberDropped
+
+
+def run_loop(main: Callable[[], Coroutine[Any, Any, None]]) -> None:
+    """Run ``main()`` on a fresh event loop in its own thread: the browser tests' Playwright
+    keeps a loop running in the main thread for the whole session, and asyncio.run refuses
+    to start inside it."""
+    with ThreadPoolExecutor(max_workers=1) as pool:
+        pool.submit(lambda: asyncio.run(main())).result()
 
 
 async def _drain(sub) -> list[str]:  # type: ignore[no-untyped-def]
@@ -42,7 +53,7 @@ def test_hub_backlog_then_live_frames_in_order() -> None:
         assert hub.n_frames == 50
         assert await _drain(late) == ["end"]
 
-    asyncio.run(main())
+    run_loop(main)
 
 
 def test_hub_drops_a_full_subscriber_without_blocking_others() -> None:
@@ -64,7 +75,7 @@ def test_hub_drops_a_full_subscriber_without_blocking_others() -> None:
         with pytest.raises(SubscriberDropped):
             await slow.next()
 
-    asyncio.run(main())
+    run_loop(main)
 
 
 def test_stream_limit_per_identity() -> None:

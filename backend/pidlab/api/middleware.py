@@ -170,7 +170,11 @@ class Gate:
 async def _send_json(send: Send, status: int, content: Any,
                      headers: dict[str, str] | None = None) -> None:
     body = dumps(content)
-    raw = [(b"content-type", b"application/json"), (b"content-length", str(len(body)).encode())]
+    # The gate answers before the app reads the request body, so the connection is closed
+    # after the answer (said in the header, not left for the client to find out on its
+    # next request as a reset).
+    raw = [(b"content-type", b"application/json"), (b"content-length", str(len(body)).encode()),
+           (b"connection", b"close")]
     raw += [(k.lower().encode(), v.encode()) for k, v in (headers or {}).items()]
     await send({"type": "http.response.start", "status": status, "headers": raw})
     await send({"type": "http.response.body", "body": body})
@@ -319,7 +323,7 @@ class GateMiddleware:
         if declared is not None:
             try:
                 if int(declared) > limit:
-                    await _send_json(send, 413, too_big, {"Connection": "close"})
+                    await _send_json(send, 413, too_big)
                     return None
             except ValueError:
                 await _send_json(send, 400, {"detail": "Content-Length is not a number."})
@@ -333,7 +337,7 @@ class GateMiddleware:
             chunk = message.get("body", b"")
             size += len(chunk)
             if size > limit:
-                await _send_json(send, 413, too_big, {"Connection": "close"})
+                await _send_json(send, 413, too_big)
                 return None
             chunks.append(chunk)
             if not message.get("more_body", False):
