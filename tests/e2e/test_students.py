@@ -264,23 +264,28 @@ def test_a_queued_session_shows_its_place_in_line(browser: object, start_server:
     busy.get_by_label("η (learning rate)").fill("0.05")
     _start(busy, episodes=1000)
     expect(busy.get_by_role("status")).to_have_text("running", timeout=30_000)
-    # The same student (same cookies) starts a second, light session in another tab: one
-    # running session per owner, so it waits. (A classmate's light session would not: the
-    # scheduler's express place runs it at once, which test_lab_attacks checks.)
-    page = ctx1.new_page()  # type: ignore[attr-defined]
+    # A classmate starts a heavy session too, so it waits for the only place (a light one
+    # would take the scheduler's express place at once, which test_lab_attacks checks).
+    ctx2, page, _ = new_page(browser, srv.url)
     open_lab(page, Recorder())
-    _start(page, episodes=2)
+    plant = page.get_by_label("Plant", exact=True)
+    plant.select_option(label=next(o for o in plant.locator("option").all_inner_texts()
+                                   if o.lower().startswith("quadruple")))
+    expect(page.get_by_label("W_P h1")).to_be_visible()
+    page.get_by_label("Duration [s]").fill("10000")
+    _start(page, episodes=1000)
     expect(page.get_by_role("status")).to_have_text("queued")
     doc = page.evaluate("""async () => (await fetch('/api/sessions/' +
       document.querySelector('[data-session-id]').title)).json()""")
     assert doc["status"] == "queued"
-    if "queue_position" in doc:
-        expect(page.locator("[data-queue]")).to_have_text(re.compile(r"^(next|\d+(st|nd|rd|th)) in line$"))
-    else:  # a server that does not say: the page invents nothing
-        expect(page.locator("[data-queue]")).to_have_text("")
-    busy.get_by_role("button", name="Stop", exact=True).click()
-    _wait_end(page)
+    assert doc["queue_position"] == 1
+    expect(page.locator("[data-queue]")).to_have_text("next in line")
+    page.get_by_role("button", name="Stop", exact=True).click()  # stopped before it started
+    expect(page.get_by_role("status")).to_have_text("stopped", timeout=60_000)
     expect(page.locator("[data-queue]")).to_have_text("")
+    busy.get_by_role("button", name="Stop", exact=True).click()
+    expect(busy.get_by_role("status")).to_have_text("stopped", timeout=60_000)
+    ctx2.close()  # type: ignore[attr-defined]
     ctx1.close()  # type: ignore[attr-defined]
 
 
