@@ -136,8 +136,8 @@ def test_display_names(server: LiveServer) -> None:
 def test_request_rate_limit(serve: Callable[..., LiveServer]) -> None:
     server = serve(rate=0.001, burst=3)  # three requests, then one every 1000 s
     client = server.client()
-    client.get("/api/me")  # sets the identity cookie (from the per-address bucket)
-    assert [client.get("/api/plants").status_code for _ in range(3)] == [200, 200, 200]
+    client.get("/api/me")  # sets the identity cookie: its first request, from its own bucket
+    assert [client.get("/api/plants").status_code for _ in range(2)] == [200, 200]
     r = client.get("/api/plants")
     assert r.status_code == 429
     assert int(r.headers["retry-after"]) >= 1 and "Too many requests" in r.json()["detail"]

@@ -155,7 +155,10 @@ class Gate:
 
     def rate_refusal(self, identity: Identity) -> Refusal | None:
         """429 when this caller sends requests faster than ``PIDLAB_RATE``."""
-        known = identity.id != NO_IDENTITY and not identity.is_new
+        # A just-minted identity has its own bucket: minting is already bounded per address
+        # (PIDLAB_IDENTITY_BURST/RATE), and a class behind one NAT arrives all at once, so an
+        # address bucket here refused honest classmates' first requests.
+        known = identity.id != NO_IDENTITY
         wait = self.requests.acquire(identity.id if known else f"addr:{identity.address}")
         if wait <= 0:
             return None
