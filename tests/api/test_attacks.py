@@ -178,6 +178,27 @@ def test_classmates_behind_one_address_all_get_sessions(serve: Serve) -> None:
             c.close()
 
 
+def test_a_class_arriving_at_once_is_not_refused_at_the_door(serve: Serve) -> None:
+    """A class behind one address (here loopback) opens the page within a second: each
+    browser asks ``/api/me`` and sends the code before it has an identity. Those requests
+    are not counted against the address's request bucket (a tiny one here, 3 requests),
+    while other code-less requests from the address still are."""
+    server = serve(access_code=CODE, rate="0.01", burst="3")
+    students = [_client(server) for _ in range(40)]
+    try:
+        for c in students:
+            assert c.get("/api/me").status_code == 200
+            assert c.post("/api/access", json={"code": CODE}).status_code == 204
+            me = c.get("/api/me")
+            assert me.status_code == 200 and me.json()["authorized"] is True
+        with _client(server) as stranger:  # no code, a route that needs one: bucketed
+            statuses = [stranger.get("/api/plants").status_code for _ in range(6)]
+        assert statuses[0] == 401 and statuses[-1] == 429
+    finally:
+        for c in students:
+            c.close()
+
+
 # -- 3. no instructor fallback ---------------------------------------------------------
 def test_only_an_access_code_makes_nobody_instructor(serve: Serve) -> None:
     server = serve(access_code=CODE)

@@ -153,12 +153,18 @@ class Gate:
         )
         return identity, new_cookie
 
-    def rate_refusal(self, identity: Identity) -> Refusal | None:
-        """429 when this caller sends requests faster than ``PIDLAB_RATE``."""
-        # A just-minted identity has its own bucket: minting is already bounded per address
-        # (PIDLAB_IDENTITY_BURST/RATE), and a class behind one NAT arrives all at once, so an
-        # address bucket here refused honest classmates' first requests.
+    def rate_refusal(self, identity: Identity, path: str) -> Refusal | None:
+        """429 when this caller sends requests faster than ``PIDLAB_RATE``.
+
+        A caller without an identity (no code yet) on ``OPEN_PATHS`` is not counted: a class
+        behind one address (a NAT, the proxy, loopback) all arrives at the door at once, and
+        what those requests can do is bounded elsewhere (each code checked is counted by the
+        guess limiter, per address and per identity; ``/api/me`` without a code says only
+        that one is needed). Other requests without an identity share their address's bucket.
+        """
         known = identity.id != NO_IDENTITY
+        if not known and path in OPEN_PATHS:
+            return None
         wait = self.requests.acquire(identity.id if known else f"addr:{identity.address}")
         if wait <= 0:
             return None
@@ -279,7 +285,7 @@ class GateMiddleware:
             new_cookie.append(cookie_header(ID_COOKIE, cookie, secure=is_https(scope)))
 
         if is_api and path not in UNLIMITED_PATHS:
-            refusal = self.gate.rate_refusal(identity)
+            refusal = self.gate.rate_refusal(identity, path)
             if refusal is not None:
                 await _refuse(send, refusal)
                 return
