@@ -202,6 +202,36 @@ def test_replay_storm_is_capped_and_silent_readers_are_dropped(
     server.terminate()
 
 
+def test_rotated_identities_cannot_open_streams_without_bound(
+        pidlab_process: Callable[..., ServerProcess]) -> None:
+    """A replay storm from one machine rotating identities (a connection without cookies is
+    a new identity each time) meets the per-address cap, and the cap frees when they close."""
+    server = pidlab_process(PIDLAB_MAX_STREAMS="2", PIDLAB_MAX_ADDRESS_STREAMS="3").start()
+    with httpx.Client(base_url=server.url, timeout=60) as client:
+        body = {**LONG_SESSION, "max_episodes": 300, "scenario": {"duration": 199.0}}
+        sid = client.post("/api/sessions", json=body).json()["id"]  # ~5 MB of frames
+        wait_until_done(client, sid, seconds=120)
+    url = f"{server.ws}/api/sessions/{sid}/stream"
+    with ExitStack() as stack:
+        for _ in range(3):  # three identities, one stream each
+            _silent_stream(stack, server, url, {})
+        with pytest.raises(ConnectionClosed) as refused, \
+                connect(url, open_timeout=30) as fourth:
+            fourth.recv(timeout=30)
+        assert refused.value.rcvd is not None and refused.value.rcvd.code == 4429
+        assert "network address" in refused.value.rcvd.reason
+    # the silent ones closed: the address may stream again
+    for _ in deadline_loop(30, 0.2):
+        try:
+            assert stream_all(url)[-1]["type"] == "end"
+            break
+        except ConnectionClosed:
+            continue
+    else:
+        raise AssertionError("the address's streams were never released")
+    server.terminate()
+
+
 def test_plant_list_is_not_queued_behind_simulations(
         pidlab_process: Callable[..., ServerProcess]) -> None:
     server = pidlab_process().start()

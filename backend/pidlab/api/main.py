@@ -116,6 +116,7 @@ def create_app(settings: Settings | None = None) -> FastAPI:
     app.state.gate = gate
     app.state.core = CoreRunner()
     app.state.streams = StreamLimit(settings.max_streams)
+    app.state.address_streams = StreamLimit(settings.max_address_streams)
     errors.install(app)
     app.add_middleware(GateMiddleware, gate=gate)
     app.add_middleware(GZipMiddleware, minimum_size=1024, compresslevel=6)

@@ -106,6 +106,10 @@ class Settings(BaseSettings):
     max_session_cost: float = Field(1e9, gt=0, allow_inf_nan=False)
     max_owner_cost: float = Field(2e9, gt=0, allow_inf_nan=False)
     max_streams: int = Field(8, ge=1)
+    # open streams per client address: identities are cheap to rotate (up to
+    # identity_burst per address), so this bounds one machine's replay storm; a class behind
+    # one NAT or proxy shares it, so it is sized for a class, not for a student
+    max_address_streams: int = Field(400, ge=1)
     stream_send_timeout: float = Field(10.0, gt=0, allow_inf_nan=False)
     max_saved: int = Field(200, ge=1)
     max_saved_bytes: int = Field(64_000_000, ge=1)

@@ -117,6 +117,12 @@ async def stream(websocket: WebSocket, session_id: str) -> None:
         await websocket.close(code=CLOSE_TOO_MANY, reason=f"too many open streams (at most "
                               f"{limit.limit} per person); close another one first")
         return
+    per_address: StreamLimit = app.state.address_streams
+    if not per_address.open(identity.address):
+        limit.close(identity.id)
+        await websocket.close(code=CLOSE_TOO_MANY, reason=f"too many open streams from your "
+                              f"network address (at most {per_address.limit}); try again soon")
+        return
     gone = asyncio.ensure_future(_wait_disconnect(websocket))
     try:
         active = manager.active(session_id)
@@ -135,6 +141,7 @@ async def stream(websocket: WebSocket, session_id: str) -> None:
         log.debug("stream %s ended: %s", session_id[:8], exc)
     finally:
         limit.close(identity.id)
+        per_address.close(identity.address)
         gone.cancel()
         with contextlib.suppress(BaseException):  # deliberate: how the cancelled helper ended
             await gone
