@@ -29,6 +29,7 @@ import asyncio
 import contextlib
 import importlib.util
 import itertools
+import multiprocessing
 import secrets
 import statistics
 import sys
@@ -111,18 +112,45 @@ async def student(base: str, ws_base: str, start: asyncio.Event, timeout: float
                 "seconds": time.perf_counter() - t0}
 
 
-async def poll_health(base: str, stop: asyncio.Event, interval: float, latencies: list[float],
-                      max_polls: int) -> None:
-    async with httpx.AsyncClient(base_url=base, timeout=30) as client:
+def _poll_process(base: str, interval: float, max_polls: int, stop: Any, out: Any) -> None:
+    """Poll ``GET /api/health`` until ``stop`` is set; send the latencies (s) to ``out``."""
+    latencies: list[float] = []
+    with httpx.Client(base_url=base, timeout=30) as client:
         for _ in range(max_polls):
             if stop.is_set():
-                return
+                break
             t0 = time.perf_counter()
             with contextlib.suppress(httpx.HTTPError):
-                r = await client.get("/api/health")
+                r = client.get("/api/health")
                 if r.status_code == 200:
                     latencies.append(time.perf_counter() - t0)
-            await asyncio.sleep(interval)
+            time.sleep(interval)
+    out.send(latencies)
+    out.close()
+
+
+async def poll_health(base: str, stop: asyncio.Event, interval: float, latencies: list[float],
+                      max_polls: int) -> None:
+    """``/api/health`` latencies as a separate client sees them.
+
+    The poller is a process of its own, as a classmate's browser is another machine: polled
+    from this process's event loop, the figure would include the wait for this loop, which
+    the 100 students and the attackers keep busy (seen: p99 dominated by the bench itself).
+    """
+    ctx = multiprocessing.get_context("spawn")
+    done = ctx.Event()
+    receiver, sender = ctx.Pipe(duplex=False)
+    proc = ctx.Process(target=_poll_process, args=(base, interval, max_polls, done, sender),
+                       daemon=True)
+    proc.start()
+    sender.close()
+    try:
+        await stop.wait()
+    finally:
+        done.set()
+        got = await asyncio.to_thread(receiver.recv)
+        latencies.extend(got)
+        await asyncio.to_thread(proc.join, 30)
 
 
 # -- hostile clients -------------------------------------------------------------------
