@@ -20,6 +20,8 @@ MAX_SIGNALS = 10
 MAX_EPISODES = 1000
 #: Repeats of a least-squares probe experiment.
 MAX_REPEATS = 50
+#: Markov parameters M_1…M_L of the impulse probe and the impulse-response gradient (L).
+MAX_MARKOV = 200
 #: Samples of one episode (or of one probe experiment).
 MAX_SAMPLES = 100_000
 #: Episodes × samples per episode of one session.

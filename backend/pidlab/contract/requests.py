@@ -13,7 +13,14 @@ from typing import TYPE_CHECKING, Annotated, Any, Literal
 
 from pydantic import ConfigDict, Field
 
-from pidlab.contract.limits import MAX_EPISODES, MAX_PATIENCE, MAX_REPEATS, MAX_SAMPLES
+from pidlab.contract.limits import (
+    MAX_EPISODES,
+    MAX_MARKOV,
+    MAX_PATIENCE,
+    MAX_REPEATS,
+    MAX_SAMPLES,
+    MAX_SIGNALS,
+)
 from pidlab.contract.plants import PlantRef, PlantSpec, StateSpaceSpec
 from pidlab.contract.types import (
     ContractModel,
@@ -94,16 +101,60 @@ else:
 def _horizon_kind(value: Any) -> str | None:
     if isinstance(value, int) and not isinstance(value, bool):
         return "horizon-samples"
+    if isinstance(value, list):
+        return "horizon-matrix"
     return "horizon-auto" if value == "auto" else None
 
 
+Samples = Annotated[int, Field(strict=True, ge=1, le=MAX_SAMPLES)]
 if TYPE_CHECKING:
-    HorizonSpec = int | Literal["auto"]
+    HorizonSpec = int | Literal["auto"] | list[list[int]]
 else:
     HorizonSpec = tagged_union(
-        {"horizon-samples": Annotated[int, Field(strict=True, ge=1, le=MAX_SAMPLES)],
-         "horizon-auto": Literal["auto"]}, _horizon_kind,
-        error_type="horizon", message="must be a whole number of samples (≥ 1) or 'auto'")
+        {"horizon-samples": Samples, "horizon-auto": Literal["auto"],
+         "horizon-matrix": Annotated[list[Annotated[list[Samples], Field(max_length=MAX_SIGNALS)]],
+                                     Field(max_length=MAX_SIGNALS)]}, _horizon_kind,
+        error_type="horizon",
+        message="must be a whole number of samples (≥ 1), 'auto', or a q×p matrix of them "
+                "(one per output–input pair)")
+
+MarkovCount = Annotated[int, Field(strict=True, ge=1, le=MAX_MARKOV)]
+
+
+class JacobianGradient(ContractModel):
+    """The paper's gradient: Ĵ (read h samples after the pulse) with the regressor h back."""
+
+    type: Literal["jacobian"]
+
+
+class ImpulseGradient(ContractModel):
+    """The impulse-response gradient: ΔK = η Σ_j M_jᵀ W e(t_n) ξᵀ(t_{n−j}), j = 1…L."""
+
+    type: Literal["impulse"]
+    L: MarkovCount | None = Field(
+        default=None, description="number of Markov parameters (default: the probe's L, or "
+        "min(50, the probe's window))")
+    markov: Annotated[list[SignalMatrix], Field(min_length=1, max_length=MAX_MARKOV)] | None = (
+        Field(default=None, description="M_1…M_L given (each q×p) instead of the impulse probe"))
+
+
+def _gradient_kind(value: Any) -> str | None:
+    raw = value.get("type") if isinstance(value, dict) else getattr(value, "type", None)
+    return f"gradient-{raw}" if raw in ("jacobian", "impulse") else None
+
+
+if TYPE_CHECKING:
+    GradientSpec = JacobianGradient | ImpulseGradient
+else:
+    GradientSpec = tagged_union(
+        {"gradient-jacobian": JacobianGradient, "gradient-impulse": ImpulseGradient},
+        _gradient_kind, error_type="gradient", message="type must be 'jacobian' or 'impulse'")
+
+HORIZON_DOC = ("the sample h after the input at which the Jacobian is read (Ĵ_h, the h-th "
+               "Markov parameter; default 1, the paper's one-step Jacobian): one h, a q×p "
+               "matrix of them (per output–input pair), or \"auto\" (the probe picks, per pair, "
+               "the first sample above the noise floor); the learner then uses the regressor "
+               "delayed by h")
 
 
 class ScenarioSpec(ContractModel):
@@ -129,13 +180,17 @@ class ProbeFields(ContractModel):
     delta_u: InputVector | None = None
     settle_time: NonNegative | None = None
     spacing: FiniteFloat | None = None
-    method: Literal["one-step", "least-squares"] | None = None
+    method: Literal["one-step", "least-squares", "impulse"] | None = None
     repeats: Annotated[int, Field(strict=True, ge=1, le=MAX_REPEATS)] | None = None
     noise_std: NonNegativeOutputs | None = None
     horizon: HorizonSpec | None = Field(
         default=None, description="read the response h samples after each pulse (Ĵ_h, the "
         "h-th Markov parameter of a linear plant; default 1, the paper's one-step Jacobian), "
-        "or \"auto\": per input–output pair the first sample above the noise floor")
+        "a q×p matrix of h per pair, or \"auto\": per input–output pair the first sample "
+        "above the noise floor")
+    L: MarkovCount | None = Field(
+        default=None, description="method \"impulse\": the number of Markov parameters "
+        "M_1…M_L fitted (at most the window spacing / dt; default min(50, window))")
     seed: Seed | None = None
 
 
@@ -184,6 +239,10 @@ class SessionRequest(ContractModel):
     probe: ProbeFields | None = Field(
         default=None, description="the probe experiment used when jacobian is 'probe'"
     )
+    horizon: HorizonSpec | None = Field(default=None, description=HORIZON_DOC)
+    gradient: GradientSpec | None = Field(
+        default=None, description="the learning law's gradient: {\"type\": \"jacobian\"} "
+        "(default; Ĵ at its horizon) or {\"type\": \"impulse\", \"L\"?, \"markov\"?}")
     max_episodes: Annotated[int, Field(strict=True, ge=1, le=MAX_EPISODES)] | None = None
     tolerance: Positive | None = None
     patience: Annotated[int, Field(strict=True, ge=1, le=MAX_PATIENCE)] | None = None
@@ -202,6 +261,8 @@ class ConvergenceRequest(ContractModel):
     plant: PlantSpec
     jacobian: JacobianSpec | None = None
     probe: ProbeFields | None = None
+    horizon: HorizonSpec | None = Field(default=None, description=HORIZON_DOC)
+    gradient: GradientSpec | None = None
     eta: Positive | None = None
     scenario: ScenarioSpec | None = None
 
@@ -233,7 +294,8 @@ RUN_KINDS: dict[str, type[ContractModel]] = {
 }
 
 __all__ = [
-    "AccessRequest", "ConvergenceRequest", "DescribeRequest", "InitialGains", "NameRequest",
+    "AccessRequest", "ConvergenceRequest", "DescribeRequest", "GradientSpec", "ImpulseGradient",
+    "InitialGains", "JacobianGradient", "NameRequest",
     "PlantRef", "PlantSpec", "ProbeFields", "ProbeRequest", "RUN_KINDS", "ScenarioSpec",
     "SessionRequest", "SimulationRequest", "StateSpaceSpec", "Weights",
 ]

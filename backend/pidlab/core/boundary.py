@@ -12,11 +12,10 @@ from __future__ import annotations
 
 import math
 import time
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from typing import Any
 
 from pidlab.core import learning
-from pidlab.core.simulate import LearningLaw
 
 #: Ladder step, number of rungs each way, and the relative width bisection stops at.
 LADDER = 10.0
@@ -46,8 +45,7 @@ def run_learning(run: Any, eta: float) -> Trial:
 
     ``run`` is a prepared session (:func:`pidlab.core.jobs.prepare_session`).
     """
-    law0 = run.law
-    law = LearningLaw(law0.jacobian, law0.W_P, law0.W_I, law0.W_D, float(eta))
+    law = replace(run.law, eta=float(eta))  # the same gradient (taps included)
     learner = learning.Learner(run.plant, run.scenario, run.learner.pid, law, run.learner.rule)
     done = 0
     for _ in learner:

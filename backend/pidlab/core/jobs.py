@@ -24,7 +24,7 @@ from pidlab.contract.requests import (
     SimulationRequest,
     Weights,
 )
-from pidlab.core import analysis, boundary, learning
+from pidlab.core import analysis, boundary, gradient, learning
 from pidlab.core.controllers import Controller, checked_controller
 from pidlab.core.controllers.pid import Pid
 from pidlab.core.errors import ParameterError, PidlabError
@@ -90,34 +90,13 @@ def run_simulation(body: SimulationRequest | Body) -> dict[str, Any]:
     }
 
 
-def _jacobian(plant: Plant, req: SessionRequest | ConvergenceRequest
-              ) -> tuple[np.ndarray, dict[str, Any] | None]:
-    """Ĵ from the body (a matrix, or "probe" for the plant's default experiment)."""
-    if req.jacobian is None or req.jacobian == "probe":
-        try:
-            result = _run_probe(plant, make_plan(plant, req.probe))
-        except PidlabError as err:
-            raise err.at("probe") from None
-        summary = {"jacobian": result.jacobian.tolist(), "relative_error": result.relative_error,
-                   "y0": result.y0.tolist()}
-        jac = result.jacobian
-    else:
-        jac = matrix(req.jacobian, "jacobian", (plant.n_outputs, plant.n_inputs))
-        summary = None
-    if not np.any(jac):
-        raise ParameterError("jacobian is all zeros: learning needs to know which way each input "
-                             "moves each output", ("jacobian",))
-    return jac, summary
-
-
 def convergence(body: ConvergenceRequest | Body) -> dict[str, Any]:
     """``POST /api/convergence``: eq. 21's spectral radius and the safe η range."""
     req = validate(ConvergenceRequest, body)
     plant = _plant(req.plant)
-    jac, _ = _jacobian(plant, req)
+    plan = gradient.resolve(plant, req)
     eta = float(plant.defaults()["session"]["eta"] if req.eta is None else req.eta)
-    true_j = plant.exact_jacobian(_scenario(plant, req).u0)
-    return learning.convergence(true_j, jac, eta)
+    return learning.convergence(*plan.convergence_pair(plant, _scenario(plant, req).u0), eta)
 
 
 def _weights(plant: Plant, given: Weights | None) -> dict[str, np.ndarray]:
@@ -173,31 +152,31 @@ class SessionRun:
                 "use fewer episodes or a shorter duration", ("max_episodes",))
         tolerance = learning.StopRule.tolerance if req.tolerance is None else req.tolerance
         patience = learning.StopRule.patience if req.patience is None else req.patience
-        self.jacobian, self.probe = _jacobian(plant, req)
+        self.gradient = gradient.resolve(plant, req)
+        self.jacobian, self.probe = self.gradient.jacobian, self.gradient.probe
         init = req.initial_gains
         pid = checked_controller(
             plant, {"type": "pid", **(init.model_dump(exclude_none=True) if init else {})},
             "initial_gains")
         self.baseline: Controller = checked_controller(plant, req.baseline, "baseline")
-        self.law = LearningLaw(self.jacobian, w["W_P"], w["W_I"], w["W_D"], eta)
+        self.law = LearningLaw(self.jacobian, w["W_P"], w["W_I"], w["W_D"], eta,
+                               self.gradient.taps())
         self.learner = learning.Learner(plant, self.scenario, pid,
                                         self.law, learning.StopRule(max_episodes, tolerance, patience))
-        self.convergence = learning.convergence(plant.exact_jacobian(self.scenario.u0),
-                                                self.jacobian, eta)
+        self.convergence = learning.convergence(
+            *self.gradient.convergence_pair(plant, self.scenario.u0), eta)
         self.request = {
             "plant": req.model_dump(include={"plant"}, exclude_none=True)["plant"],
             "scenario": self.scenario.to_dict(),
             "weights": {k: v.tolist() for k, v in w.items()},
             "eta": eta,
-            "jacobian": self.jacobian.tolist() if self.probe is None else "probe",
+            **self.gradient.request,  # jacobian, horizon or probe, gradient
             "max_episodes": max_episodes,
             "tolerance": tolerance,
             "patience": patience,
             "initial_gains": pid.gains.to_dict(),
             "baseline": self.baseline.to_dict(),
         }
-        if self.probe is not None:
-            self.request["probe"] = req.probe.model_dump(exclude_none=True) if req.probe else {}
         self.measure_boundary = bool(req.measure_boundary)
         if self.measure_boundary:
             self.request["measure_boundary"] = True
@@ -245,6 +224,7 @@ class SessionRun:
             "comparison": self._outcome["comparison"] if self._outcome else None,
             "jacobian": self.jacobian.tolist(),
             "probe": self.probe,
+            "gradient": self.gradient.to_dict(),
             "plant": self.request["plant"],
             "request": self.request,
         }

@@ -1,4 +1,7 @@
-"""Jacobian experiments (eq. 32): one-sample input pulses from a settled operating point."""
+"""Jacobian experiments (eq. 32): one-sample input pulses from a settled operating point,
+read one or h samples later (Ĵ_h); and the impulse-response experiment (``method:
+"impulse"``): a seeded random binary sequence on every input at once, from which the first
+L Markov parameters M_1…M_L are fitted by least squares."""
 
 from __future__ import annotations
 
@@ -7,7 +10,7 @@ from typing import Any
 
 import numpy as np
 
-from pidlab.contract.limits import MAX_SAMPLES
+from pidlab.contract.limits import MAX_MARKOV, MAX_SAMPLES
 from pidlab.contract.messages import validate
 from pidlab.contract.requests import ProbeFields
 from pidlab.core.controllers import make_controller
@@ -25,6 +28,13 @@ NOISE_FLOOR_SIGMAS = 5.0
 #: Smallest probe step relative to the operating point: below it the plant's own drift
 #: and rounding swamp the one-sample response.
 MIN_STEP = 1e-6
+
+#: Default number of Markov parameters of the impulse probe (capped by its window).
+DEFAULT_L = 50
+#: The impulse probe's binary sequence comes from ``default_rng([seed, PRBS_STREAM])``, a
+#: stream independent of the measurement noise's ``default_rng(seed)`` (the same stream
+#: would correlate input and noise and bias the least squares).
+PRBS_STREAM = 0x5EED
 
 
 @dataclass(frozen=True)
@@ -44,8 +54,11 @@ class ProbePlan:
     repeats: int = 1
     noise_std: np.ndarray | None = None
     seed: int = 0
-    #: Samples after the pulse at which the response is read (Ĵ_h), or "auto".
-    horizon: int | str = 1
+    #: Samples after the pulse at which the response is read (Ĵ_h): one h, a (q, p)
+    #: matrix of them, or "auto".
+    horizon: int | str | np.ndarray = 1
+    #: Markov parameters the impulse method fits (None for the pulse methods).
+    L: int | None = None
 
 
 @dataclass
@@ -65,14 +78,22 @@ class ProbeResult:
     y: np.ndarray
     pulse_times: np.ndarray
     horizon: np.ndarray | None = None
+    #: The impulse method's M̂_1…M̂_L (L, q, p) and the model's H Φ^{j−1} Γ beside them.
+    markov: np.ndarray | None = None
+    true_markov: np.ndarray | None = None
 
     @property
     def relative_error(self) -> float | None:
-        """‖Ĵ − J‖_F / ‖J‖_F against the plant's exact one-step Jacobian."""
-        if self.true_jacobian is None:
+        """‖Ĵ − J‖_F / ‖J‖_F against the plant's exact (horizon) Jacobian; for the impulse
+        method the same over the whole stack M_1…M_L. None when the reference is zero."""
+        est, ref = ((self.markov, self.true_markov) if self.markov is not None
+                    else (self.jacobian, self.true_jacobian))
+        if ref is None or est is None:
             return None
-        return float(np.linalg.norm(self.jacobian - self.true_jacobian)
-                     / np.linalg.norm(self.true_jacobian))
+        scale = float(np.linalg.norm(ref))
+        if scale == 0.0:
+            return None
+        return float(np.linalg.norm(est - ref) / scale)
 
     def to_dict(self) -> dict[str, Any]:
         return {
@@ -84,6 +105,9 @@ class ProbeResult:
             "pulse_times": self.pulse_times,
             "horizon": self.horizon,
             "trace": {"t": self.t, "u": self.u, "y": self.y},
+            **({} if self.markov is None else {"L": int(self.markov.shape[0]),
+                                                "markov": self.markov,
+                                                "true_markov": self.true_markov}),
         }
 
 
@@ -129,13 +153,34 @@ def make_plan(plant: Plant, spec: ProbeFields | dict[str, Any] | None) -> ProbeP
     duration = settle_time + repeats * p * spacing
     if duration / plant.dt > MAX_SAMPLES:
         raise ParameterError(f"the probe is too long: at most {MAX_SAMPLES} samples", ("spacing",))
-    horizon = d.get("horizon", 1) if given.horizon is None else given.horizon
+    method = given.method or "one-step"
     window = int(round(spacing / plant.dt))
-    if isinstance(horizon, int) and horizon > window:
+    L = None
+    if method == "impulse":
+        if given.horizon is not None:
+            raise ParameterError("horizon is for the pulse probes; the impulse probe fits every "
+                                 "sample up to L", ("horizon",))
+        L = min(window, DEFAULT_L) if given.L is None else given.L
+        if window < L:
+            raise ParameterError(
+                f"L = {L} is beyond the probe's window of {window} samples (spacing / dt): use "
+                f"at most {window}, or a longer spacing (L may be at most {MAX_MARKOV})", ("L",))
+        return ProbePlan(u0, delta_u, settle_time, spacing, method, repeats, noise_std,
+                         given.seed or 0, 1, L)
+    if given.L is not None:
+        raise ParameterError("L is the number of Markov parameters of the impulse probe: set "
+                             "method to 'impulse'", ("L",))
+    raw = d.get("horizon", 1) if given.horizon is None else given.horizon
+    horizon: int | str | np.ndarray = raw if not isinstance(raw, list) else np.asarray(raw, np.int64)
+    if isinstance(horizon, np.ndarray) and horizon.shape != (q, p):
+        raise ParameterError(f"horizon must be one number or a {q}×{p} matrix (outputs × "
+                             "inputs)", ("horizon",))
+    h_max = int(np.max(horizon)) if not isinstance(horizon, str) else 0
+    if h_max > window:
         raise ParameterError(
-            f"horizon {horizon} is beyond the probe's window of {window} samples (spacing / dt): "
+            f"horizon {h_max} is beyond the probe's window of {window} samples (spacing / dt): "
             f"use at most {window}, or a longer spacing", ("horizon",))
-    return ProbePlan(u0, delta_u, settle_time, spacing, given.method or "one-step", repeats,
+    return ProbePlan(u0, delta_u, settle_time, spacing, method, repeats,
                      noise_std, given.seed or 0, horizon)
 
 
@@ -144,6 +189,18 @@ def markov_parameter(plant: Plant, u0: np.ndarray, h: int) -> np.ndarray:
     phi, gamma = plant.discrete_model(u0)
     return np.asarray(plant.kernel_model().H @ np.linalg.matrix_power(phi, h - 1) @ gamma,
                       dtype=float)
+
+
+def markov_parameters(plant: Plant, u0: np.ndarray, L: int) -> np.ndarray:
+    """M_1…M_L = H Φ^{j−1} Γ of the (linearised) discrete model, (L, q, p)."""
+    phi, gamma = plant.discrete_model(u0)
+    h = plant.kernel_model().H
+    out = np.empty((L, h.shape[0], gamma.shape[1]))
+    g = np.asarray(gamma, dtype=float)
+    for j in range(L):
+        out[j] = h @ g
+        g = phi @ g
+    return out
 
 
 def _auto_horizon(y: np.ndarray, k_pulse: np.ndarray, p: int, window: int, floor: np.ndarray
@@ -165,7 +222,10 @@ def _auto_horizon(y: np.ndarray, k_pulse: np.ndarray, p: int, window: int, floor
 
 
 def run_probe(plant: Plant, plan: ProbePlan) -> ProbeResult:
-    """Run the experiment open loop and estimate Ĵ (eq. 32, or least squares over repeats)."""
+    """Run the experiment open loop and estimate Ĵ (eq. 32, or least squares over repeats),
+    or the Markov parameters (``method: "impulse"``)."""
+    if plan.method == "impulse":
+        return _run_impulse(plant, plan)
     p, q, dt = plant.n_inputs, plant.n_outputs, plant.dt
     n_pulses = plan.repeats * p
     pulse_times = plan.settle_time + plan.spacing * np.arange(n_pulses)
@@ -189,11 +249,13 @@ def run_probe(plant: Plant, plan: ProbePlan) -> ProbeResult:
     y = traj.y
     # A response at the level of rounding error says nothing about the plant.
     floor = 1e-9 * max(1.0, float(np.abs(y).max()))
-    if plan.horizon == 1:
+    if not _multi(plan.horizon):
         hor = np.ones((q, p), dtype=int)
         dy = y[k_pulse + 1] - y[k_pulse]  # (n_pulses, q)
     else:
-        if plan.horizon == "auto":
+        if isinstance(plan.horizon, np.ndarray):
+            hor = plan.horizon.astype(int)
+        elif plan.horizon == "auto":
             noise = plan.noise_std if plan.noise_std is not None else np.zeros(q)
             hor = _auto_horizon(y, k_pulse, p, int(round(plan.spacing / dt)),
                                 np.maximum(floor, NOISE_FLOOR_SIGMAS * np.sqrt(2.0) * noise))
@@ -203,7 +265,7 @@ def run_probe(plant: Plant, plan: ProbePlan) -> ProbeResult:
         rows = k_pulse[:, None] + hor.T[inp]  # (n_pulses, q): where pair (i, input) is read
         dy = y[rows, np.arange(q)[None, :]] - y[k_pulse][:, :]
     du = pulses[k_pulse]  # (n_pulses, p)
-    within = "within one sample" if plan.horizon == 1 else "within the horizon"
+    within = "within the horizon" if _multi(plan.horizon) else "within one sample"
     for j in range(p):
         if np.abs(dy[j::p]).max() < floor:
             raise ParameterError(
@@ -217,7 +279,7 @@ def run_probe(plant: Plant, plan: ProbePlan) -> ProbeResult:
         else:
             sol, *_ = np.linalg.lstsq(du, dy, rcond=None)  # dy ≈ du @ Jᵀ
             jac = sol.T
-    if plan.horizon == 1:
+    if not _multi(plan.horizon):
         true_j = plant.exact_jacobian(plan.u0)
         y_after = y[k_pulse[:p] + 1]
     else:
@@ -227,4 +289,76 @@ def run_probe(plant: Plant, plan: ProbePlan) -> ProbeResult:
     return ProbeResult(
         jacobian=np.asarray(jac, dtype=float), y0=y[k_pulse[0]], y_after=y_after,
         true_jacobian=true_j, t=traj.t, u=traj.u, y=y, pulse_times=pulse_times, horizon=hor,
+    )
+
+
+def _multi(horizon: int | str | np.ndarray) -> bool:
+    """Whether a horizon reads anything but the one-step response."""
+    return not (isinstance(horizon, (int, np.ndarray)) and np.all(np.asarray(horizon) == 1))
+
+
+def impulse_regressors(du: np.ndarray, rows: np.ndarray, L: int) -> np.ndarray:
+    """The least-squares regressors of the impulse probe: for each row k, [1, Δu(t_{k−1}), …,
+    Δu(t_{k−L})] ((len(rows), 1 + p·L); Δu before the first sample is zero)."""
+    p = du.shape[1]
+    padded = np.vstack([np.zeros((L, p)), du])
+    x = np.empty((rows.shape[0], 1 + p * L))
+    x[:, 0] = 1.0
+    for j in range(1, L + 1):
+        x[:, 1 + (j - 1) * p:1 + j * p] = padded[L + rows - j]
+    return x
+
+
+def _run_impulse(plant: Plant, plan: ProbePlan) -> ProbeResult:
+    """The impulse-response experiment and its least-squares fit.
+
+    From the settled operating point u0 (after ``settle_time``), every input takes
+    u0_j ± delta_u_j, the sign drawn per sample and input from a seeded generator, until
+    the end (``repeats · p · spacing`` after settle_time, as the pulse probe). The fit is
+    y(t_k) = c + Σ_{j=1..L} M_j (u(t_{k−j}) − u0) over k from the start of the sequence
+    (c: the operating point's output), by least squares on the applied inputs.
+    """
+    p, q, dt = plant.n_inputs, plant.n_outputs, plant.dt
+    L = int(plan.L or 1)
+    duration = plan.settle_time + plan.repeats * p * plan.spacing
+    n_samples = int(round(duration / dt)) + 1
+    k_start = int(round(plan.settle_time / dt))
+    rng = np.random.default_rng([plan.seed, PRBS_STREAM])
+    excitation = np.zeros((n_samples, p))
+    signs = rng.integers(0, 2, size=(n_samples - 1 - k_start, p)) * 2.0 - 1.0
+    excitation[k_start:n_samples - 1] = signs * plan.delta_u
+    scenario = Scenario(
+        duration=duration, control_start=duration, x0=plant.probe_initial_state(plan.u0),
+        u0=plan.u0, reference=np.zeros(q), disturbance=Pulses(excitation),
+        noise_std=plan.noise_std if plan.noise_std is not None else np.zeros(q),
+        seed=plan.seed, dt=dt,
+    )
+    traj = simulate(plant, scenario, make_controller(plant, {"type": "none"}))
+    if traj.diverged:
+        raise ParameterError(f"the probe experiment blew up: {traj.reason}; use smaller delta_u",
+                             ("delta_u",))
+    y = traj.y
+    rows = np.arange(k_start, n_samples)
+    x = impulse_regressors(traj.u - plan.u0, rows, L)
+    with np.errstate(all="ignore"):
+        sol, _, rank, _ = np.linalg.lstsq(x, y[rows], rcond=None)
+    if rank < x.shape[1] or not np.isfinite(sol).all():
+        raise ParameterError(
+            f"the experiment is too short to fit {L} Markov parameters of {p} inputs: use "
+            "more repeats or a longer spacing", ("repeats",))
+    markov = np.ascontiguousarray(sol[1:].reshape(L, p, q).transpose(0, 2, 1))
+    floor = 1e-9 * max(1.0, float(np.abs(y).max()))
+    for j in range(p):
+        if np.abs(markov[:, :, j]).max() * abs(plan.delta_u[j]) < floor:
+            raise ParameterError(
+                f"delta_u[{j}] is too small: the outputs' response to it is lost in rounding "
+                f"error (or input {j} does not reach any output within L = {L} samples)",
+                ("delta_u", j))
+    true_markov = markov_parameters(plant, plan.u0, L)
+    y0 = sol[0]
+    return ProbeResult(
+        jacobian=markov[0].copy(), y0=y0, y_after=y0[None, :] + (markov[0] * plan.delta_u).T,
+        true_jacobian=true_markov[0], t=traj.t, u=traj.u, y=y,
+        pulse_times=np.array([k_start * dt]), horizon=None, markov=markov,
+        true_markov=true_markov,
     )

@@ -41,6 +41,10 @@ class LearningLaw:
     jacobian : (q, p) array, the estimated Jacobian Ĵ
     W_P, W_I, W_D : (q,) arrays, diagonals of the weight matrices (eqs. 23-25)
     eta : float, learning rate η
+    taps : None for the paper's one-step law (eqs. 27, 29, 31 on ``jacobian``), or
+        ``(lags, matrices)``: (m,) ints ≥ 1 and (m, q, p), the delayed-regressor law
+        ΔK = η Σ_t matrices[t]ᵀ W e(t_n) ξᵀ(t_{n−lags[t]}) (docs/paper.md §3;
+        :func:`pidlab.core.learning.horizon_taps`, :func:`~pidlab.core.learning.impulse_taps`)
     """
 
     jacobian: np.ndarray
@@ -48,6 +52,7 @@ class LearningLaw:
     W_I: np.ndarray
     W_D: np.ndarray
     eta: float
+    taps: tuple[np.ndarray, np.ndarray] | None = None
 
 
 @dataclass
@@ -179,6 +184,11 @@ class Episode:
         if law is not None:
             self._learning = engine.Learning(_c(law.jacobian.T), _c(law.W_P), _c(law.W_I),
                                              _c(law.W_D), float(law.eta), False)
+            if law.taps is not None:
+                lags, mats = law.taps
+                self._learning = self._learning._replace(
+                    lags=np.ascontiguousarray(lags, dtype=np.int64),
+                    Mt=_c(np.transpose(mats, (0, 2, 1))))
         else:
             self._learning = engine.Learning(np.zeros((p, q)), np.zeros(q), np.zeros(q),
                                              np.zeros(q), 0.0, False)

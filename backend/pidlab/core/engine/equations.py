@@ -11,6 +11,8 @@ W_P, W_I, W_D diagonal weights (here their (q,) diagonals), Ĵ the estimated Jac
     measurement_difference  e_d = −Δy/Δt, the option of differentiating the measurement
     stage_cost     C_P + C_I + C_D                              eqs. 23-25
     learn          ΔK = η Ĵᵀ W e(t_{n+1}) eᵀ(t_n), for P, I, D   eqs. 27, 29, 31
+    remember       the ring of the last L regressors ξ = (e, e_I, e_d) for the delayed law
+    learn_delayed  ΔK = η Σ_t M_tᵀ W e(t_{n+1}) ξᵀ(t_{n+1−h_t}): horizon / impulse gradient
     control_law    u = u_base + K_P e + K_I e_I + K_D e_d (− K_x (x − x*)), saturated   eq. 22
     actuate        u + disturbance, the guard on u, the actuator's physical range
 
@@ -105,6 +107,54 @@ def learn(gains, learning, e, eI, ed, e_prev, eI_prev, ed_prev, step):  # pragma
             Kp[a, b] += step[0, a] * e_prev[b]
             Ki[a, b] += step[1, a] * eI_prev[b]
             Kd[a, b] += step[2, a] * ed_prev[b]
+
+
+@njit(inline="always")
+def remember(ring, k, e, eI, ed):  # pragma: no cover
+    """ring[k mod L] ← (e, e_I, e_d)(t_k): the regressors of the last L samples."""
+    r = k % ring.shape[0]
+    for i in range(e.shape[0]):
+        ring[r, 0, i] = e[i]
+        ring[r, 1, i] = eI[i]
+        ring[r, 2, i] = ed[i]
+
+
+@njit(inline="always")
+def learn_delayed(gains, learning, e, eI, ed, ring, k, k_on, step):  # pragma: no cover
+    """K ← K + η Σ_t M_tᵀ W e(t_k) ξᵀ(t_{k−h_t}) for K_P, K_I, K_D (docs/paper.md §3).
+
+    Tap t is the matrix ``learning.Mt[t]`` (p, q) = M_tᵀ with the regressor ξ = e, e_I,
+    e_d from h_t = ``learning.lags[t]`` samples back, read from ``ring`` (``remember``).
+    A regressor from before control start ``k_on`` is skipped: the gains did not act
+    then. One tap at lag 1 is :func:`learn`'s arithmetic in the same order, so the same
+    bits.
+    """
+    Mt, lags = learning.Mt, learning.lags
+    W_P, W_I, W_D, eta = learning.W_P, learning.W_I, learning.W_D, learning.eta
+    Kp, Ki, Kd = gains
+    m, p, q = Mt.shape
+    L = ring.shape[0]
+    for t in range(m):
+        s = k - lags[t]
+        if s < k_on:
+            continue
+        r = s % L
+        for a in range(p):
+            sP = 0.0
+            sI = 0.0
+            sD = 0.0
+            for i in range(q):
+                sP += Mt[t, a, i] * W_P[i] * e[i]
+                sI += Mt[t, a, i] * W_I[i] * eI[i]
+                sD += Mt[t, a, i] * W_D[i] * ed[i]
+            step[0, a] = eta * sP
+            step[1, a] = eta * sI
+            step[2, a] = eta * sD
+        for a in range(p):
+            for b in range(q):
+                Kp[a, b] += step[0, a] * ring[r, 0, b]
+                Ki[a, b] += step[1, a] * ring[r, 1, b]
+                Kd[a, b] += step[2, a] * ring[r, 2, b]
 
 
 @njit(inline="always")

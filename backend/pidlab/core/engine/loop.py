@@ -40,8 +40,10 @@ from pidlab.core.engine.equations import (
     error_difference,
     integral,
     learn,
+    learn_delayed,
     measure,
     measurement_difference,
+    remember,
     stage_cost,
     tracking_error,
 )
@@ -49,8 +51,13 @@ from pidlab.core.engine.equations import (
 _ENGINE_DIR = Path(__file__).resolve().parent
 
 
-def _compile_loop(kind: type, source_key: int, conventions: Conventions) -> Any:
+def _compile_loop(kind: type, source_key: int, conventions: Conventions, delayed: bool = False
+                  ) -> Any:
     """The episode loop for one set of conventions, as a fresh numba dispatcher.
+
+    ``delayed`` selects the delayed-regressor learning law (``learn_delayed`` with the ring
+    of past regressors) instead of the paper's one-step ``learn``; it is a compile-time
+    constant too, so the default loop is the one-step loop and nothing else.
 
     The conventions are compile-time constants of the loop (numba freezes closure
     values), so the default loop carries no branch for the options it does not use.
@@ -83,6 +90,11 @@ def _compile_loop(kind: type, source_key: int, conventions: Conventions) -> Any:
         ed_prev = np.zeros(q)
         u = np.empty(p)
         step = np.empty((3, p))
+        lag_max = 1
+        if delayed:
+            for t in range(learning.lags.shape[0]):
+                lag_max = max(lag_max, learning.lags[t])
+        ring = np.zeros((lag_max if delayed else 1, 3, q))
         cost = 0.0
         # the arrays the equations read, unpacked once
         H, noise, ref, dist, Y, U = plant.H, signals.noise, signals.ref, signals.dist, record.Y, record.U
@@ -116,7 +128,10 @@ def _compile_loop(kind: type, source_key: int, conventions: Conventions) -> Any:
                     if cost > cost_limit:
                         return EpisodeStatus.COST_LIMIT, k, cost
                     if learning.enabled:
-                        learn(gains, learning, e, eI, ed, e_prev, eI_prev, ed_prev, step)
+                        if delayed:
+                            learn_delayed(gains, learning, e, eI, ed, ring, k, k_on, step)
+                        else:
+                            learn(gains, learning, e, eI, ed, e_prev, eI_prev, ed_prev, step)
                 clipped = control_law(law, gains, e, eI, ed, x, u)
                 hold = clipped and law.anti_windup
             else:
@@ -130,6 +145,8 @@ def _compile_loop(kind: type, source_key: int, conventions: Conventions) -> Any:
             if hold:  # conditional integration: hold e_I while the input is clipped
                 for i in range(q):
                     eI[i] = 0.0 if k == k_first else eI_prev[i]
+            if delayed and k >= k_on:
+                remember(ring, k, e, eI, ed)
             advance(plant.dynamics, x, u, dt, x_next)
             for i in range(n):
                 x[i] = x_next[i]
@@ -144,7 +161,7 @@ def _compile_loop(kind: type, source_key: int, conventions: Conventions) -> Any:
     # One cache index per kind of dynamics: an index holds the signatures of every entry,
     # so a kind defined in a module another process cannot import must not share one.
     tag = "".join(ch if ch.isalnum() else "_" for ch in f"{kind.__module__}_{kind.__qualname__}")
-    run_episode.__qualname__ = f"run_episode_for_{tag}"
+    run_episode.__qualname__ = f"run_episode_for_{tag}{'_delayed' if delayed else ''}"
     return njit(cache=True, nogil=True)(run_episode)
 
 
@@ -157,23 +174,23 @@ def _source_key(kind: type) -> int:
     return int(digest.hexdigest()[:15], 16)
 
 
-_LOOPS: dict[tuple[type, Conventions], Any] = {}
+_LOOPS: dict[tuple[type, Conventions, bool], Any] = {}
 _LOOPS_LOCK = threading.Lock()
 
 
 _DEFAULT = Conventions()
 
 
-def compiled_loop(kind: type, conventions: Conventions = _DEFAULT) -> Any:
+def compiled_loop(kind: type, conventions: Conventions = _DEFAULT, delayed: bool = False) -> Any:
     """The numba dispatcher of the loop for dynamics class ``kind`` (made once per process;
     numba compiles it on its first call, or loads it from the disk cache)."""
-    key = (kind, conventions)
+    key = (kind, conventions, delayed)
     loop = _LOOPS.get(key)
     if loop is None:
         with _LOOPS_LOCK:
             loop = _LOOPS.get(key)
             if loop is None:
-                loop = _LOOPS[key] = _compile_loop(kind, _source_key(kind), conventions)
+                loop = _LOOPS[key] = _compile_loop(kind, _source_key(kind), conventions, delayed)
     return loop
 
 
@@ -187,7 +204,8 @@ def run_episode(
     gains: WorkingGains,
     record: Record,
 ) -> tuple[EpisodeStatus, int, float]:
-    """Run one episode; with ``learning.enabled`` update ``gains`` in place (eqs. 27-31).
+    """Run one episode; with ``learning.enabled`` update ``gains`` in place (eqs. 27-31, or
+    the delayed-regressor law when ``learning.lags`` has taps).
 
     Fills ``record.Y``/``record.U`` with the measured outputs and applied inputs (the input
     includes the disturbance and is clipped to the actuator's range) and returns
@@ -195,6 +213,7 @@ def run_episode(
     Σ (C_P + C_I + C_D) over the control window (eqs. 23-25, at every t_{n+1} once control
     is on).
     """
-    loop = compiled_loop(type(plant.dynamics), conventions)
+    delayed = learning is not None and bool(learning.enabled and learning.lags.shape[0])
+    loop = compiled_loop(type(plant.dynamics), conventions, delayed)
     status, k_end, cost = loop(plant, signals, law, learning, limits, gains, record)
     return EpisodeStatus(status), int(k_end), float(cost)
