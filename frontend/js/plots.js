@@ -418,3 +418,41 @@ export function probeFigure(trace, inputs, outputs, pulseTimes = []) {
     };
   };
 }
+
+/**
+ * The impulse probe's Markov parameters: M_j[i][k] against the lag j for every output–input
+ * pair (solid, estimated) beside the model's (dotted, when known).
+ */
+export function markovFigure(markov, trueMarkov, inputs, outputs) {
+  return (t) => {
+    if (!markov || !markov.length) return emptyFigure(t, "Run the impulse probe to see M_1…M_L");
+    const lags = markov.map((_, j) => j + 1);
+    const data = [];
+    let n = 0;
+    outputs.forEach((out, i) => {
+      inputs.forEach((inp, k) => {
+        const name = `${out.name}←${inp.name}`;
+        data.push({
+          type: "scatter", mode: "lines+markers", name, x: lags, y: markov.map((M) => M[i][k]),
+          line: { color: color(n), width: 1.5 }, marker: { size: 3 },
+          hovertemplate: `M_%{x} = %{y:.4g}<extra>${name}</extra>`,
+        });
+        if (trueMarkov && trueMarkov.length === markov.length) {
+          data.push({
+            type: "scatter", mode: "lines", name: `${name} (model)`, showlegend: false,
+            x: lags, y: trueMarkov.map((M) => M[i][k]), line: { color: color(n), width: 1, dash: "dot" },
+            hovertemplate: `model M_%{x} = %{y:.4g}<extra>${name}</extra>`,
+          });
+        }
+        n += 1;
+      });
+    });
+    return {
+      data,
+      layout: baseLayout(t, {
+        xaxis: axis(t, { title: "lag j [samples]" }), yaxis: axis(t, { title: "M_j" }),
+        hovermode: "closest", margin: { l: 56, r: 12, t: 28, b: 36 },
+      }),
+    };
+  };
+}

@@ -7,7 +7,7 @@ import { sessionDefaults, paperGains, plantKey, weightVector } from "../defaults
 import { zeros } from "../matrix.js";
 import { store } from "../store.js";
 import { TERMINAL } from "../status.js";
-import { readJacobian } from "./probe.js";
+import { readJacobian, readGradient } from "./probe.js";
 import { readScenario } from "./scenario.js";
 
 const vectors = {};
@@ -108,6 +108,7 @@ export function readSessionBody(errors) {
   const n = readNumber($("#ln-episodes"), errors, { integer: true });
   if (n !== undefined) body.max_episodes = n;
   body.jacobian = readJacobian(errors);
+  Object.assign(body, readGradient()); // the probe's horizon or Markov parameters, if any
   body.initial_gains = initialGains();
   return body;
 }
@@ -132,7 +133,7 @@ function convergenceBody() {
   const jacobian = readJacobian(errors);
   if (errors.length || eta === undefined || !store.get("plantSpec")) return null;
   if (!(eta > 0)) return { invalid: "η must be positive: it scales every correction." };
-  return { plant: store.get("plantSpec"), jacobian, eta };
+  return { plant: store.get("plantSpec"), jacobian, eta, ...readGradient() };
 }
 
 async function updateConvergence() {

@@ -1,23 +1,30 @@
-/** Jacobian card and panel: run the probe, plot it, show Ĵ beside the true J; edit the Ĵ used for learning. */
+/**
+ * Jacobian card and panel: run the probe (one-step, horizon h / auto, or impulse response with
+ * L Markov parameters), plot it, show Ĵ beside the true J (and M_1…M_L); edit the Ĵ used for
+ * learning. The gradient the learner will use follows the probe (readGradient).
+ */
 
 import { api, ApiError } from "../api.js";
 import { $, $$, h, replace, fmt } from "../dom.js";
 import { vectorField, readNumber, clearErrors, showApiErrors, showLocalErrors } from "../fields.js";
 import { matrixEditor, matrixTable } from "../matrix.js";
 import { probeDefaults, paperJacobian } from "../defaults.js";
-import { show, probeFigure, purge, downloadPng } from "../plots.js";
+import { show, probeFigure, markovFigure, purge, downloadPng } from "../plots.js";
 import { store } from "../store.js";
 import { normaliseTrace } from "./trajectory.js";
 
 const vectors = {};
 let editor = null;
 let plantDoc = null;
+/** The gradient beside Ĵ: null (one-step), {kind: "horizon", horizon}, {kind: "impulse", markov}. */
+let gradient = null;
 const plotEl = () => $('[data-plot="probe"]');
 const errorLine = () => $('[data-action-error="probe"]');
 const scopes = () => [$('[data-scope="plant"]'), $("[data-probe-form]")];
 
 export function initProbe() {
   $("[data-probe-run]").addEventListener("click", runProbe);
+  $("#pr-read").addEventListener("change", showReadFields);
   $("[data-jhat-exact]").addEventListener("click", () => plantDoc && setJacobian(
     plantDoc.jacobian, plantDoc.linear ? "exact J = HΓ of the model" : "J = HΓ of the linearization"));
   $("[data-jhat-eq33]").addEventListener("click", () => setJacobian(paperJacobian(plantDoc), "paper eq. 33"));
@@ -51,11 +58,17 @@ function build(doc) {
   set("#pr-repeats", d.repeats ?? 1);
   set("#pr-seed", d.seed ?? 0);
   $("#pr-method").value = d.method || "one-step";
+  $("#pr-read").value = "one-step";
+  $("#pr-horizon").value = "auto";
+  $("#pr-L").value = "";
+  showReadFields();
 
   editor = matrixEditor($("[data-jhat-editor]"), {
     rows: doc.outputs, cols: doc.inputs, name: "Ĵ", loc: "jacobian", labelledBy: "jhat-label",
     onInput: () => {
+      if (gradient && gradient.kind === "impulse") gradient = null; // a typed Ĵ is a Jacobian
       $("[data-jhat-source]").textContent = editor.isEmpty() ? sourceNote(null) : "typed by hand";
+      renderGradientNote();
       store.set("jacobian", editor.isEmpty() ? null : "typed");
     },
   });
@@ -71,19 +84,61 @@ function build(doc) {
 
 const sourceNote = (source) => source || "empty: the server runs the default probe when learning starts";
 
-/** Put `M` (or nothing) in the Ĵ editor and say where it came from. */
-export function setJacobian(M, source) {
+/** Put `M` (or nothing) in the Ĵ editor and say where it came from; `grad` is the gradient
+ * that goes with it (a probe's horizon or Markov parameters), null for the one-step Ĵ. */
+export function setJacobian(M, source, grad = null) {
   if (!editor) return;
+  gradient = M ? grad : null;
   editor.set(M);
   clearErrors($('[data-scope="jacobian"]'));
   $("[data-jhat-source]").textContent = sourceNote(M ? source : null);
+  renderGradientNote();
   store.set("jacobian", M ? M : null);
 }
 
-/** The Jacobian for a request: the typed matrix, or "probe" when the editor is empty. */
+/** The Jacobian for a request: the typed matrix, or "probe" when the editor is empty (or the
+ * impulse gradient, which uses the Markov parameters instead). */
 export function readJacobian(errors) {
-  if (!editor || editor.isEmpty()) return "probe";
+  if (!editor || editor.isEmpty() || (gradient && gradient.kind === "impulse")) return "probe";
   return editor.read(errors);
+}
+
+/** Session/convergence body fields for the gradient in use: {}, {horizon} or {gradient}. */
+export function readGradient() {
+  if (!gradient || !editor || editor.isEmpty()) return {};
+  if (gradient.kind === "impulse") return { gradient: { type: "impulse", markov: gradient.markov } };
+  return { horizon: gradient.horizon };
+}
+
+/** The learning card's line saying which gradient the learner will use. */
+function renderGradientNote() {
+  const el = $("[data-gradient-note]");
+  if (!el) return;
+  let text = "Gradient: one-step Ĵ (the paper's eqs. 27/29/31), regressor one sample back.";
+  if (gradient && gradient.kind === "impulse") {
+    text = `Gradient: impulse response M_1…M_${gradient.markov.length} from the probe, ` +
+      `ΔK = η Σ_j M_jᵀ W e ξᵀ(t−j) (about ${gradient.markov.length}× the one-step work per sample).`;
+  } else if (gradient && gradient.kind === "horizon") {
+    const hs = [...new Set(gradient.horizon.flat())].sort((a, b) => a - b);
+    const which = hs.length === 1 ? `h = ${hs[0]}` : `h per pair ${hs[0]}…${hs[hs.length - 1]}`;
+    text = `Gradient: horizon Ĵ_h (${which}), each pair's regressor delayed by its h.`;
+  }
+  el.textContent = text;
+  el.dataset.gradient = gradient ? gradient.kind : "one-step";
+}
+
+function showReadFields() {
+  const kind = $("#pr-read").value;
+  for (const el of $$("[data-read-field]")) el.hidden = el.dataset.readField !== kind;
+  $("#pr-method").disabled = kind === "impulse" || store.get("running");
+}
+
+/** The probe's horizon field: "auto" or a whole number of samples. */
+function readHorizon(errors) {
+  const input = $("#pr-horizon");
+  const raw = input.value.trim().toLowerCase();
+  if (raw === "" || raw === "auto") return "auto";
+  return readNumber(input, errors, { integer: true });
 }
 
 function readProbe(errors) {
@@ -103,6 +158,14 @@ function readProbe(errors) {
   num("#pr-repeats", "repeats", { integer: true });
   num("#pr-seed", "seed", { integer: true });
   body.method = $("#pr-method").value;
+  const read = $("#pr-read").value;
+  if (read === "horizon") {
+    const hor = readHorizon(errors);
+    if (hor !== undefined) body.horizon = hor;
+  } else if (read === "impulse") {
+    body.method = "impulse";
+    num("#pr-L", "L", { integer: true });
+  }
   return body;
 }
 
@@ -119,11 +182,16 @@ async function runProbe() {
     const result = await api.probe(body);
     store.set("probe", result);
     renderProbe(result, body);
+    const multi = Array.isArray(result.horizon) && result.horizon.flat().some((hh) => hh !== 1);
+    const grad = result.markov ? { kind: "impulse", markov: result.markov }
+      : multi ? { kind: "horizon", horizon: result.horizon } : null;
+    const what = result.markov ? "M̂_1 of the impulse probe" : multi ? "the horizon probe" : "the probe";
     setJacobian(
       result.jacobian,
       result.relative_error !== null && result.relative_error !== undefined
-        ? `from the probe (relative error ${fmt(100 * result.relative_error, 3)} %)`
-        : "from the probe",
+        ? `from ${what} (relative error ${fmt(100 * result.relative_error, 3)} %)`
+        : `from ${what}`,
+      grad,
     );
   } catch (err) {
     if (err instanceof ApiError) {
@@ -142,6 +210,7 @@ function renderProbe(result, body) {
   const el = plotEl();
   const doc = plantDoc;
   if (!doc) return;
+  purge($('[data-plot="markov"]'));
   if (!result) {
     const summary = $('[data-summary="probe"]');
     if (summary) summary.textContent = "";
@@ -158,16 +227,32 @@ function renderProbe(result, body) {
     : settle !== undefined && spacing !== undefined ? doc.inputs.map((_, j) => settle + j * spacing) : [];
   show(el, probeFigure(trace, doc.inputs, doc.outputs, pulses));
   const summary = $('[data-summary="probe"]');
-  if (summary) {
+  const multi = Array.isArray(result.horizon) && result.horizon.flat().some((hh) => hh !== 1);
+  if (summary && result.markov) {
+    summary.textContent = `From t = ${fmt(pulses[0])} s every input steps ±Δu at random each sample (seeded); ` +
+      `M_1…M_${result.L} are fitted by least squares to the outputs (plot and tables beside).`;
+  } else if (summary) {
     summary.textContent = `Each input pulsed for one sample (at t = ${pulses.map((x) => fmt(x)).join(", ")} s) from a settled ` +
-      `operating point; Ĵ is the next-sample change of each output per unit of input (see the table).`;
+      `operating point; Ĵ is the change of each output ${multi ? "h samples later (h per pair in the table)" : "at the next sample"} ` +
+      "per unit of input (see the table).";
   }
 
+  const caption = result.markov ? "M̂_1 (first Markov parameter)" : multi ? "Ĵ_h (estimated)" : "Ĵ (estimated)";
   const parts = [
-    matrixTable(result.jacobian, { caption: "Ĵ (estimated)", rows: doc.outputs, cols: doc.inputs, className: "jhat-table" }),
+    matrixTable(result.jacobian, { caption, rows: doc.outputs, cols: doc.inputs, className: "jhat-table" }),
   ];
   if (result.true_jacobian) {
-    parts.push(matrixTable(result.true_jacobian, { caption: "J (exact, HΓ)", rows: doc.outputs, cols: doc.inputs }));
+    const exact = result.markov ? "M_1 (exact, HΓ)" : multi ? "J_h (exact, HΦ^(h−1)Γ)" : "J (exact, HΓ)";
+    parts.push(matrixTable(result.true_jacobian, { caption: exact, rows: doc.outputs, cols: doc.inputs }));
+  }
+  if (multi) {
+    parts.push(matrixTable(result.horizon, { caption: "horizon h per pair [samples]", rows: doc.outputs, cols: doc.inputs }));
+  }
+  if (result.markov) {
+    const plot = h("div", { class: "plot", dataset: { plot: "markov" }, attrs: { role: "img", "aria-label": "Markov parameters" } });
+    parts.push(h("figure", { class: "plot-card markov-card" },
+      h("figcaption", {}, h("span", {}, `Markov parameters M_1…M_${result.L} (dotted: the model's)`)), plot));
+    queueMicrotask(() => show(plot, markovFigure(result.markov, result.true_markov, doc.inputs, doc.outputs)));
   }
   const err = result.relative_error;
   parts.push(
