@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import threading
 from collections.abc import Iterator
+from dataclasses import replace
 from typing import Any
 
 import numpy as np
@@ -290,4 +291,9 @@ def warmup() -> None:
         run = prepare_session({"plant": plant_id, "max_episodes": 1,
                                "scenario": {"duration": 30 * dt, "control_start": 0.0}})
         for _ in run:
+            pass
+        # the delayed-regressor loop too (horizon and impulse gradients): one tap at lag 1
+        law = replace(run.law, taps=(np.array([1]), run.law.jacobian[None]))
+        for _ in learning.Learner(run.plant, run.scenario, run.learner.pid, law,
+                                  learning.StopRule(1)):
             pass
