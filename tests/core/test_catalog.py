@@ -14,13 +14,15 @@ from .reference import CAT_A, CAT_B, CAT_C, CAT_DT, TANK_POINTS, tank_steady_sta
 
 def test_list_plants():
     plants = {p["id"]: p for p in list_plants()}
-    assert set(plants) == {"catamaran", "quadruple-tank"}
+    assert set(plants) == {"catamaran", "quadruple-tank", "wood-berry"}
     cat = plants["catamaran"]
     assert [s["name"] for s in cat["inputs"]] == ["bow foil", "stern foil"]
     assert [(s["name"], s["unit"]) for s in cat["outputs"]] == [("heave", "m"), ("pitch", "deg")]
     assert (cat["n_states"], cat["dt"], cat["linear"]) == (4, 0.01, True)
     tank = plants["quadruple-tank"]
     assert (tank["n_states"], tank["dt"], tank["linear"]) == (4, 1.0, False)
+    column = plants["wood-berry"]
+    assert (column["dt"], column["time_unit"], column["linear"]) == (1.0, "min", True)
 
 
 def test_catamaran_document():
@@ -66,7 +68,7 @@ def test_resolve():
     from pidlab.core.errors import PidlabError, UnknownPlantError
     from pidlab.core.plants.catalog import plant_ids, resolve
 
-    assert plant_ids() == ["catamaran", "quadruple-tank"]
+    assert plant_ids() == ["catamaran", "quadruple-tank", "wood-berry"]
     assert resolve("catamaran").id == "catamaran"
     assert resolve({"id": "quadruple-tank"}).params == {"operating_point": "P-"}
     assert resolve({"id": "quadruple-tank", "params": {"operating_point": "P+"}}).params == \

@@ -38,6 +38,7 @@ from pidlab.contract.types import (
     tagged_union,
 )
 from pidlab.core import controllers, disturbances
+from pidlab.core.disturbances.output import Spec as OutputDisturbanceSpec
 
 # Example bodies for the OpenAPI page (and schemathesis's example phase).
 _J_EQ33 = [[8.3e-05, 6.3e-05], [-2.9e-04, 3.69e-04]]
@@ -166,6 +167,9 @@ class ScenarioSpec(ContractModel):
     u0: InputVector | None = None
     reference: OutputVector | None = None
     disturbance: DisturbanceSpec | None = None
+    output_disturbance: OutputDisturbanceSpec | None = Field(
+        default=None, description="a disturbance entering at the outputs through a "
+        "transfer-function model with dead times (core.disturbances.output)")
     noise_std: NonNegativeOutputs | None = None
     seed: Seed | None = None
     name: Name | None = Field(

@@ -12,8 +12,8 @@ from pidlab.contract.limits import MAX_SAMPLES
 from pidlab.contract.messages import validate
 from pidlab.contract.requests import ScenarioSpec
 from pidlab.core import disturbances
-from pidlab.core.disturbances import Disturbance
-from pidlab.core.errors import ParameterError
+from pidlab.core.disturbances import Disturbance, output
+from pidlab.core.errors import ParameterError, PidlabError
 from pidlab.core.plants.base import Plant
 from pidlab.core.shapes import vector
 
@@ -39,6 +39,8 @@ class Scenario:
     noise_std: np.ndarray
     seed: int
     dt: float
+    #: The output-disturbance path y_d = G_d w_d (``core.disturbances.output``), or None.
+    output_disturbance: output.OutputDisturbance | None = None
 
     @property
     def n_samples(self) -> int:
@@ -72,10 +74,12 @@ class Scenario:
             noise = rng.standard_normal((t.shape[0], q)) * self.noise_std
         else:
             noise = np.zeros((t.shape[0], q))
+        if self.output_disturbance is not None:  # y = Hx + y_d + noise: added where noise is
+            noise = noise + self.output_disturbance.samples(t)
         return ref, np.ascontiguousarray(dist, dtype=float), noise
 
     def to_dict(self) -> dict[str, Any]:
-        return {
+        doc: dict[str, Any] = {
             "duration": self.duration,
             "control_start": self.control_start,
             "x0": self.x0.tolist(),
@@ -85,6 +89,9 @@ class Scenario:
             "noise_std": self.noise_std.tolist(),
             "seed": self.seed,
         }
+        if self.output_disturbance is not None:
+            doc["output_disturbance"] = self.output_disturbance.to_dict()
+        return doc
 
 
 def make_scenario(plant: Plant, spec: ScenarioSpec | dict[str, Any] | None) -> Scenario:
@@ -128,7 +135,21 @@ def make_scenario(plant: Plant, spec: ScenarioSpec | dict[str, Any] | None) -> S
         noise_std=vector(pick("noise_std"), "noise_std", q, "one per output"),
         seed=int(pick("seed")),
         dt=dt,
+        output_disturbance=_output_path(given, base, q, dt, int(round(duration / dt)) + 1),
     )
+
+
+def _output_path(given: ScenarioSpec, base: ScenarioSpec, q: int, dt: float, n_samples: int
+                 ) -> output.OutputDisturbance | None:
+    """The scenario's output disturbance (the plant's default fills the gaps), or None."""
+    default = base.output_disturbance
+    spec = given.output_disturbance if given.output_disturbance is not None else default
+    if spec is None:
+        return None
+    try:
+        return output.build(spec, default, q, dt, n_samples)
+    except PidlabError as err:
+        raise err.at("output_disturbance") from None
 
 
 _NONE = disturbances.SPEC.validate_python({"type": "none"})

@@ -16,10 +16,12 @@ from pidlab.core.plants.catamaran import Catamaran
 from pidlab.core.plants.quadruple_tank import QuadrupleTank
 from pidlab.core.plants.state_space import StateSpacePlant
 from pidlab.core.plants.transfer_function import TransferFunctionPlant
+from pidlab.core.plants.wood_berry import WoodBerry
 
 _FACTORIES: dict[str, Callable[[dict[str, Any]], Plant]] = {
     "catamaran": lambda params: Catamaran(),
     "quadruple-tank": lambda params: QuadrupleTank(params),
+    "wood-berry": lambda params: WoodBerry(),
 }
 
 
@@ -41,8 +43,8 @@ def get_plant(plant_id: str, params: dict[str, Any] | None = None) -> Plant:
             (),
         )
     params = params or {}
-    if plant_id == "catamaran" and params:
-        raise ParameterError("the catamaran has no parameters", ("params",))
+    if plant_id in ("catamaran", "wood-berry") and params:
+        raise ParameterError(f"the {plant_id} plant has no parameters", ("params",))
     return _cached(plant_id, tuple(sorted(params.items())))
 
 
