@@ -74,10 +74,12 @@ class WoodBerry(TransferFunctionPlant):
         d["scenario_name"] = "setpoint-and-feed-step"
         d["probe"] = {"u0": [0.0, 0.0], "delta_u": [1.0, 1.0], "settle_time": 0.0,
                       "spacing": 320.0, "horizon": "auto"}
+        # Measured with the horizon gradient (the probe's "auto" horizon): η = 0.003 and a
+        # small integral weight converge in about 45 episodes (docs/paper.md §12).
         d["session"] = {
-            "weights": {"W_P": [1.0, 1.0], "W_I": [0.0, 0.0], "W_D": [0.0, 0.0]},
-            "eta": 0.002,
-            "max_episodes": 52,
+            "weights": {"W_P": [1.0, 1.0], "W_I": [1e-4, 1e-4], "W_D": [0.0, 0.0]},
+            "eta": 0.003,
+            "max_episodes": 60,
         }
         return d
 
