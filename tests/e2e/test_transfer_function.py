@@ -67,4 +67,5 @@ def test_pasted_tf_matrix_becomes_the_plant(lab: tuple[Page, Recorder]) -> None:
     assert resp.value.status == 422
     expect(g).to_have_attribute("aria-invalid", "true")
     expect(page.locator(".field", has=g).locator(".field-error")).to_contain_text("nearest dt")
-    assert rec.console_errors == []
+    # the browser logs the deliberate 422 itself; nothing else may reach the console
+    assert [e for e in rec.console_errors if "status of 422" not in e] == [], rec.console_errors
