@@ -55,6 +55,29 @@ def _probes(doc: dict[str, Any]) -> None:
             assert abs(100 * value - expected) <= 1e-4
 
 
+def _matches_one_step(doc: dict[str, Any]) -> None:
+    # horizon "auto" on a plant without dead time reads every pair at h = 1 (§11)
+    _learns(doc)
+    assert doc["gradient"]["horizon"] == [[1, 1], [1, 1]]
+
+
+def _converges(doc: dict[str, Any]) -> None:
+    assert doc["status"] == "converged", doc["reason"]
+
+
+def _beats_lqr_baseline(doc: dict[str, Any]) -> None:
+    # §11: on Wood–Berry the delay-aware learners converge and end below the LQR's IAE
+    _converges(doc)
+    comp = doc["comparison"]
+    assert sum(comp["pid"]["iae"]) < sum(comp["baseline"]["iae"]), comp
+
+
+def _refused_no_one_step_gradient(doc: dict[str, Any]) -> None:
+    assert doc["status_code"] == 422
+    assert doc["detail"][0]["loc"][:3] == ["body", "probe", "delta_u"]
+    assert "within one sample" in doc["detail"][0]["msg"]
+
+
 #: What each preset promises (every id of the index has exactly one).
 PROMISES: dict[str, Callable[[dict[str, Any]], None]] = {
     "paper-learning": _cost_falls_tenfold,
@@ -65,8 +88,21 @@ PROMISES: dict[str, Callable[[dict[str, Any]], None]] = {
     "quadruple-tank-nonminimum-phase": _learns,
     "paper-lqr": _stable,
     "paper-probe": _probes,
+    "gradient-catamaran-one-step": _cost_falls_tenfold,
+    "gradient-catamaran-horizon": _matches_one_step,
+    "gradient-catamaran-impulse": _cost_falls_tenfold,
+    "gradient-tank-p-plus-one-step": _converges,
+    "gradient-tank-p-plus-horizon": _matches_one_step,
+    "gradient-tank-p-plus-impulse": _converges,
+    "gradient-wood-berry-one-step": _refused_no_one_step_gradient,
+    "gradient-wood-berry-horizon": _beats_lqr_baseline,
+    "gradient-wood-berry-impulse": _beats_lqr_baseline,
 }
-SLOW = {"paper-learning", "paper-wave-10deg-diverges", "quadruple-tank-minimum-phase"}
+#: Presets whose promise is a refusal (the request is a 422 by design).
+REFUSED = {"gradient-wood-berry-one-step"}
+SLOW = {"paper-learning", "paper-wave-10deg-diverges", "quadruple-tank-minimum-phase",
+        "gradient-catamaran-one-step", "gradient-catamaran-horizon", "gradient-catamaran-impulse",
+        "gradient-tank-p-plus-impulse"}
 
 
 def test_the_list_is_exactly_the_index(client: httpx.Client) -> None:
@@ -101,6 +137,8 @@ def test_one_preset_and_an_unknown_one(client: httpx.Client) -> None:
 def _run(client: httpx.Client, preset_id: str) -> dict[str, Any]:
     preset = client.get(f"/api/presets/{preset_id}").json()
     r = client.post(preset["endpoint"], json=preset["body"])
+    if preset_id in REFUSED:
+        return {"status_code": r.status_code, **r.json()}
     assert r.status_code in (200, 201, 202), r.text
     doc: dict[str, Any] = r.json()
     if preset["kind"] == "session":
@@ -116,7 +154,7 @@ def test_the_preset_keeps_its_promise(client: httpx.Client, preset_id: str) -> N
 
 
 @pytest.mark.slow  # a CLI process per file
-@pytest.mark.parametrize("name", sorted(e["file"] for e in INDEX))
+@pytest.mark.parametrize("name", sorted(e["file"] for e in INDEX if e["id"] not in REFUSED))
 def test_every_example_runs_with_pidlab_run(name: str, tmp_path: Path) -> None:
     backend = str(REPO / "backend")
     env = {**os.environ, "PYTHONPATH": os.pathsep.join(

@@ -75,7 +75,7 @@ class WoodBerry(TransferFunctionPlant):
         d["probe"] = {"u0": [0.0, 0.0], "delta_u": [1.0, 1.0], "settle_time": 0.0,
                       "spacing": 320.0, "horizon": "auto"}
         # Measured with the horizon gradient (the probe's "auto" horizon): η = 0.003 and a
-        # small integral weight converge in about 45 episodes (docs/paper.md §12).
+        # small integral weight converge in about 45 episodes (docs/paper.md §11).
         d["session"] = {
             "weights": {"W_P": [1.0, 1.0], "W_I": [1e-4, 1e-4], "W_D": [0.0, 0.0]},
             "eta": 0.003,
