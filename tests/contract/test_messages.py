@@ -48,7 +48,7 @@ def refusal(model, body) -> list[dict]:
     ({"plant": "catamaran", "jacobian": "exact"}, ["jacobian"],
      "jacobian: must be a q×p matrix (outputs × inputs, a list of rows) or the string 'probe'"),
     ({"plant": "catamaran", "baseline": {"type": "bang-bang"}}, ["baseline"],
-     "baseline: type must be one of 'none', 'pid', 'lqr', 'lqi'"),
+     "baseline: type must be one of 'none', 'pid', 'lqr', 'lqi', 'lqg'"),
 ])
 def test_errors_are_located_at_the_cell_and_worded(body, loc, msg):
     errors = refusal(SessionRequest, body)

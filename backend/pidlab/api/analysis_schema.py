@@ -1,13 +1,13 @@
 """Request and response models of ``POST /api/analysis``.
 
-Its controller union is the registry's (none, pid, lqr with ``design``, lqi) plus ``lqg``,
-which the engine does not run yet (the contract's tagged unions register their tags, so
-the 422 renderer leaves them out of locations).
+Its controller union is the registry's (none, pid, lqr with ``design``, lqi, lqg; the
+contract's tagged unions register their tags, so the 422 renderer leaves them out of
+locations).
 """
 
 from __future__ import annotations
 
-from typing import TYPE_CHECKING, Any, Literal
+from typing import TYPE_CHECKING, Any
 
 from pydantic import ConfigDict, Field
 
@@ -16,28 +16,12 @@ from pidlab.contract.requests import ScenarioSpec
 from pidlab.contract.responses import ResponseModel
 from pidlab.contract.types import (
     ContractModel,
-    SignalMatrix,
-    StateMatrix,
     tagged_union,
 )
 from pidlab.core.controllers import TYPES, ControllerSpec
 
-
-class LqgController(ControllerSpec):
-    """dlqr state feedback on a Kalman estimate (dlqe) from the measured outputs."""
-
-    type: Literal["lqg"]
-    Q: StateMatrix | None = None
-    R: SignalMatrix | None = None
-    Qn: SignalMatrix | None = Field(default=None, description="input disturbance covariance, "
-                                    "inputs × inputs")
-    Rn: SignalMatrix | None = Field(default=None, description="measurement noise covariance, "
-                                    "outputs × outputs")
-
-
-#: Every controller type the engine runs, plus the LQG (analysed, not yet simulated).
-_ANALYSED: dict[str, Any] = {**{kind: module.Spec for kind, module in TYPES.items()},
-                             "lqg": LqgController}
+#: Every controller type the registry has (the LQG included: the engine simulates it too).
+_ANALYSED: dict[str, Any] = {kind: module.Spec for kind, module in TYPES.items()}
 
 
 def _kind(value: Any) -> str | None:

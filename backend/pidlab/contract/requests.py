@@ -39,6 +39,12 @@ from pidlab.contract.types import (
 )
 from pidlab.core import controllers, disturbances
 from pidlab.core.disturbances.output import Spec as OutputDisturbanceSpec
+from pidlab.core.controllers.pid import (
+    DERIVATIVE_DOC,
+    INTEGRAL_START_DOC,
+    Derivative,
+    IntegralStart,
+)
 
 # Example bodies for the OpenAPI page (and schemathesis's example phase).
 _J_EQ33 = [[8.3e-05, 6.3e-05], [-2.9e-04, 3.69e-04]]
@@ -255,6 +261,8 @@ class SessionRequest(ContractModel):
     measure_boundary: bool | None = Field(
         default=None, description="when true, the finished session's convergence also carries "
         "the measured η boundary (core.boundary: about ten more runs of this session)")
+    integral_start: IntegralStart | None = Field(default=None, description=INTEGRAL_START_DOC)
+    derivative: Derivative | None = Field(default=None, description=DERIVATIVE_DOC)
 
 
 class ConvergenceRequest(ContractModel):

@@ -169,7 +169,8 @@ def lqg(plant: Plant, sp: SampledPlant, spec: dict[str, Any],
 
     ``Qn`` (p×p) is the covariance of the disturbance at the plant input (default I),
     ``Rn`` (q×q) that of the measurement noise (default diag(noise_std²), or 10⁻⁴ I where
-    the scenario has no noise).
+    the scenario has no noise). ``K`` (p×n) and ``L`` (n×q), when both are given, are used
+    as they are instead of the designs.
     """
     q0, r0 = default_weights(plant)
     n, p, q = sp.n, sp.p, sp.q
@@ -179,8 +180,16 @@ def lqg(plant: Plant, sp: SampledPlant, spec: dict[str, Any],
     rn0 = np.diag(np.where(std > 0, std**2, 1e-4))
     Qn = _psd(spec["Qn"] if spec.get("Qn") is not None else np.eye(p), "Qn", p, definite=False)
     Rn = _psd(spec["Rn"] if spec.get("Rn") is not None else rn0, "Rn", q, definite=True)
-    K = _solve("discrete LQR", control.dlqr, sp.Phi, sp.Gamma, Q, R)
-    L = _solve("Kalman filter (dlqe)", control.dlqe, sp.Phi, sp.Gamma, sp.H, Qn, Rn, field="Qn")
+    given = [spec.get(k) is not None for k in ("K", "L")]
+    if any(given) and not all(given):
+        raise ParameterError("give both K and L, or neither (to design them)",
+                             ("L" if given[0] else "K",))
+    if all(given):  # used as given (a session document's echo reproduces its baseline)
+        K, L = matrix(spec["K"], "K", (p, n)), matrix(spec["L"], "L", (n, q))
+    else:
+        K = _solve("discrete LQR", control.dlqr, sp.Phi, sp.Gamma, Q, R)
+        L = _solve("Kalman filter (dlqe)", control.dlqe, sp.Phi, sp.Gamma, sp.H, Qn, Rn,
+                   field="Qn")
     nx, nu = reference_feedforward(sp)
     ff = nu + K @ nx
     a_c = sp.Phi - sp.Gamma @ K - L @ sp.H

@@ -46,7 +46,9 @@ def run_learning(run: Any, eta: float) -> Trial:
     ``run`` is a prepared session (:func:`pidlab.core.jobs.prepare_session`).
     """
     law = replace(run.law, eta=float(eta))  # the same gradient (taps included)
-    learner = learning.Learner(run.plant, run.scenario, run.learner.pid, law, run.learner.rule)
+    learner = learning.Learner(run.plant, run.scenario, run.learner.pid, law, run.learner.rule,
+                               integral_start=run.learner.integral_start,
+                               derivative=run.learner.derivative)
     done = 0
     for _ in learner:
         done += 1

@@ -25,7 +25,7 @@ from pidlab.contract.requests import (
     SimulationRequest,
     Weights,
 )
-from pidlab.core import analysis, boundary, gradient, learning
+from pidlab.core import analysis, boundary, gradient, learning, verdicts
 from pidlab.core.controllers import Controller, checked_controller
 from pidlab.core.controllers.pid import Pid
 from pidlab.core.errors import ParameterError, PidlabError
@@ -79,7 +79,8 @@ def run_simulation(body: SimulationRequest | Body) -> dict[str, Any]:
     req = validate(SimulationRequest, body)
     plant = _plant(req.plant)
     scenario = _scenario(plant, req)
-    controller = checked_controller(plant, req.controller, "controller")
+    controller = checked_controller(plant, req.controller, "controller").for_scenario(
+        plant, scenario)
     traj = simulate(plant, scenario, controller)
     return {
         **traj.to_dict(),
@@ -159,11 +160,17 @@ class SessionRun:
         pid = checked_controller(
             plant, {"type": "pid", **(init.model_dump(exclude_none=True) if init else {})},
             "initial_gains")
-        self.baseline: Controller = checked_controller(plant, req.baseline, "baseline")
+        self.baseline: Controller = checked_controller(
+            plant, req.baseline, "baseline").for_scenario(plant, self.scenario)
         self.law = LearningLaw(self.jacobian, w["W_P"], w["W_I"], w["W_D"], eta,
                                self.gradient.taps())
+        self.conventions: dict[str, str] = {
+            "integral_start": req.integral_start or "control_start",
+            "derivative": req.derivative or "error"}
         self.learner = learning.Learner(plant, self.scenario, pid,
-                                        self.law, learning.StopRule(max_episodes, tolerance, patience))
+                                        self.law, learning.StopRule(max_episodes, tolerance, patience),
+                                        integral_start=self.conventions["integral_start"],
+                                        derivative=self.conventions["derivative"])
         self.convergence = learning.convergence(
             *self.gradient.convergence_pair(plant, self.scenario.u0), eta)
         self.request = {
@@ -177,6 +184,7 @@ class SessionRun:
             "patience": patience,
             "initial_gains": pid.gains.to_dict(),
             "baseline": self.baseline.to_dict(),
+            **self.conventions,
         }
         self.measure_boundary = bool(req.measure_boundary)
         if self.measure_boundary:
@@ -228,6 +236,7 @@ class SessionRun:
             "gradient": self.gradient.to_dict(),
             "plant": self.request["plant"],
             "request": self.request,
+            "conventions": verdicts.conventions_document(self.conventions),
         }
 
     def outcome(self) -> dict[str, Any]:
@@ -249,7 +258,9 @@ class SessionRun:
         out: dict[str, Any] = {}
         for name, ctrl, loop in (("pid", pid, loops["best"]),
                                  ("baseline", self.baseline, loops["baseline"])):
-            traj = simulate(self.plant, self.scenario, ctrl, self.law)
+            conv = verdicts.episode_conventions(ctrl, self.conventions)
+            traj = simulate(self.plant, self.scenario, ctrl, self.law,
+                            integral_start=conv["integral_start"], derivative=conv["derivative"])
             out[name] = _trajectory_metrics(self.plant, traj)
             out[name]["cost"] = traj.cost if np.isfinite(traj.cost) else None
             # stable: the closed loop's eigenvalues (core.analysis); the episode guard is
@@ -260,6 +271,7 @@ class SessionRun:
             out[name]["blew_up_reason"] = traj.reason or None
         out["baseline_controller"] = self.baseline.to_dict()
         out["analysis"] = loops
+        out.update(verdicts.comparison_labels(self))
         return out
 
 
@@ -288,12 +300,13 @@ def warmup() -> None:
     """
     for plant_id in plants.plant_ids():
         dt = plants.get_plant(plant_id).dt
-        run = prepare_session({"plant": plant_id, "max_episodes": 1,
-                               "scenario": {"duration": 30 * dt, "control_start": 0.0}})
-        for _ in run:
-            pass
-        # the delayed-regressor loop too (horizon and impulse gradients): one tap at lag 1
-        law = replace(run.law, taps=(np.array([1]), run.law.jacobian[None]))
-        for _ in learning.Learner(run.plant, run.scenario, run.learner.pid, law,
-                                  learning.StopRule(1)):
-            pass
+        for conventions in verdicts.CONVENTION_SETS:  # a loop is compiled per convention set
+            run = prepare_session({"plant": plant_id, "max_episodes": 1, **conventions,
+                                   "scenario": {"duration": 30 * dt, "control_start": 0.0}})
+            for _ in run:
+                pass
+            # the delayed-regressor loop too (horizon and impulse gradients): one tap at lag 1
+            law = replace(run.law, taps=(np.array([1]), run.law.jacobian[None]))
+            for _ in learning.Learner(run.plant, run.scenario, run.learner.pid, law,
+                                      learning.StopRule(1), **conventions):
+                pass

@@ -190,6 +190,9 @@ def engine_law(sp: SampledPlant, ctrl: Any) -> LinearLaw:
     type ``lqr``, (x_target, u_base) the steady state holding r; so this is the PID law plus
     state feedback with the reference feedforward (an lqr, or an lqi mapped onto the engine).
     """
+    own = getattr(ctrl, "linear_law", None)
+    if own is not None:  # a type with states of its own (the LQG's estimate)
+        return own(sp)
     g = ctrl.gains
     law = pid_law(sp, g.Kp, g.Ki, g.Kd)
     design = {"Kp": g.Kp.tolist(), "Ki": g.Ki.tolist(), "Kd": g.Kd.tolist()}

@@ -146,7 +146,8 @@ def make_plan(plant: Plant, spec: ProbeFields | dict[str, Any] | None) -> ProbeP
     settle_time = float(d["settle_time"] if given.settle_time is None else given.settle_time)
     spacing = float(d["spacing"] if given.spacing is None else given.spacing)
     if spacing < 2 * plant.dt:
-        raise ParameterError(f"spacing must be at least two samples ({2 * plant.dt:g} s)", ("spacing",))
+        raise ParameterError(f"spacing must be at least two samples "
+                             f"({2 * plant.dt:g} {plant.time_unit})", ("spacing",))
     repeats = given.repeats or 1
     noise_std = None if given.noise_std is None else vector(given.noise_std, "noise_std", q,
                                                             "one per output")

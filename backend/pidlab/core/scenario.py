@@ -113,17 +113,18 @@ def make_scenario(plant: Plant, spec: ScenarioSpec | dict[str, Any] | None) -> S
 
     n, p, q = plant.n_states, plant.n_inputs, plant.n_outputs
     dt = plant.dt
+    unit = plant.time_unit or "s"
     duration = float(pick("duration"))
     if duration / dt + 1 > MAX_SAMPLES:
         raise ParameterError(
-            f"duration is too long: at most {MAX_SAMPLES} samples of {dt} s "
-            f"({(MAX_SAMPLES - 1) * dt:g} s) per episode",
+            f"duration is too long: at most {MAX_SAMPLES} samples of {dt} {unit} "
+            f"({(MAX_SAMPLES - 1) * dt:g} {unit}) per episode",
             ("duration",),
         )
     control_start = float(pick("control_start"))
     if control_start >= duration:
         raise ParameterError(
-            f"control_start must be between 0 and the duration ({duration:g} s)", ("control_start",)
+            f"control_start must be between 0 and the duration ({duration:g} {unit})", ("control_start",)
         )
     return Scenario(
         duration=duration,

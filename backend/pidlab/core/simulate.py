@@ -124,8 +124,8 @@ def simulate(
     learn: bool = False,
     cost_limit: float = np.inf,
     *,
-    integral_start: str = "control_start",
-    derivative: str = "error",
+    integral_start: str | None = None,
+    derivative: str | None = None,
 ) -> Trajectory:
     """Run one episode.
 
@@ -149,6 +149,9 @@ def simulate(
         e_d as the backward difference of the error (the paper) or of −y (no derivative
         kick when the reference steps); the chosen e_d enters the law, the cost (eq. 25)
         and the learning law (eq. 31).
+
+        Either left out (None): the controller's own (a ``pid`` spec may name them), else
+        the defaults ``"control_start"`` and ``"error"``.
     """
     episode = Episode(plant, scenario, controller, law, integral_start=integral_start,
                       derivative=derivative)
@@ -164,8 +167,10 @@ class Episode:
     """
 
     def __init__(self, plant: Plant, scenario: Scenario, controller: Controller,
-                 law: LearningLaw | None = None, *, integral_start: str = "control_start",
-                 derivative: str = "error") -> None:
+                 law: LearningLaw | None = None, *, integral_start: str | None = None,
+                 derivative: str | None = None) -> None:
+        integral_start = integral_start or getattr(controller, "integral_start", "control_start")
+        derivative = derivative or getattr(controller, "derivative", "error")
         if integral_start not in INTEGRAL_STARTS:
             raise ParameterError(f"integral_start must be one of {', '.join(INTEGRAL_STARTS)}",
                                  ("integral_start",))
@@ -173,6 +178,7 @@ class Episode:
             raise ParameterError(f"derivative must be one of {', '.join(DERIVATIVES)}",
                                  ("derivative",))
         self.plant, self.scenario, self.controller = plant, scenario, controller
+        self._law_spec, self._integral_start, self._derivative = law, integral_start, derivative
         km = plant.kernel_model()
         self._ref, self._dist, noise = scenario.signals()
         p, q, n = plant.n_inputs, plant.n_outputs, plant.n_states
@@ -214,7 +220,17 @@ class Episode:
 
     def run(self, gains: Gains | None = None, learn: bool = False,
             cost_limit: float = np.inf) -> Trajectory:
-        """One episode from ``gains`` (default: the controller's); see :func:`simulate`."""
+        """One episode from ``gains`` (default: the controller's); see :func:`simulate`.
+
+        A controller with a loop of its own (``simulate``, e.g. the LQG's observer) runs
+        there, with the same scenario, cost weights, guard and conventions."""
+        own = getattr(self.controller, "simulate", None)
+        if own is not None:
+            if learn or gains is not None:
+                raise ParameterError(f"a {self.controller.type} controller has no PID gains to "
+                                     "start from or learn", ("type",))
+            return own(self.plant, self.scenario, self._law_spec, cost_limit=cost_limit,
+                       integral_start=self._integral_start, derivative=self._derivative)
         g = self.controller.gains if gains is None else gains
         learning = self._learning._replace(enabled=learn) if learn else self._learning
         limit = self.plant.divergence_limit
@@ -227,10 +243,8 @@ class Episode:
                                                  self._conventions, limits, working, record)
         reason = ""
         if status != EpisodeStatus.OK:
-            at = self._times[min(k_end, N - 1)]
-            what = _REASONS[status].format(limit=limit, unit=_unit_hint(self.plant, status),
-                                           cost_limit=cost_limit)
-            reason = f"{what} at t = {at:.2f} s"
+            reason = reason_text(self.plant, status, float(self._times[min(k_end, N - 1)]),
+                                 cost_limit)
         scenario = self.scenario
         return Trajectory(
             t=self._times[:k_end], y=record.Y[:k_end], u=record.U[:k_end],
@@ -239,6 +253,19 @@ class Episode:
             diverged=status != EpisodeStatus.OK, reason=reason, k_on=scenario.k_on,
             u0=scenario.u0, gains=Gains(working.Kp, working.Ki, working.Kd),
         )
+
+
+def time_unit(plant: Plant) -> str:
+    """The plant's time unit ("s" unless the plant says otherwise, e.g. "min")."""
+    unit = getattr(plant, "time_unit", "s")
+    return unit if isinstance(unit, str) and unit else "s"
+
+
+def reason_text(plant: Plant, status: int, at: float, cost_limit: float) -> str:
+    """Why an episode was cut, in words, with the time in the plant's unit."""
+    what = _REASONS[EpisodeStatus(status)].format(
+        limit=plant.divergence_limit, unit=_unit_hint(plant, status), cost_limit=cost_limit)
+    return f"{what} at t = {at:.2f} {time_unit(plant)}"
 
 
 def _c(a: np.ndarray) -> np.ndarray:

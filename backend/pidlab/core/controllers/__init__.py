@@ -21,7 +21,7 @@ from pidlab.core.errors import PidlabError
 from pidlab.core.plants.base import Plant
 
 #: The registry: module names in this package.
-MODULES = ("none", "pid", "lqr", "lqi")
+MODULES = ("none", "pid", "lqr", "lqi", "lqg")
 
 TYPES: dict[str, ModuleType] = {
     m.TYPE: m for m in (importlib.import_module(f"{__name__}.{name}") for name in MODULES)

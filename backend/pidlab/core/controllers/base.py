@@ -71,6 +71,11 @@ class Controller:
         """The type's own fields of :meth:`to_dict`."""
         return {}
 
+    def for_scenario(self, plant: Plant, scenario: Any) -> Controller:
+        """This controller for a scenario (a design that depends on the scenario's noise or
+        operating point, like the LQG's, is redone; most types return themselves)."""
+        return self
+
     def to_dict(self) -> dict[str, Any]:
         out: dict[str, Any] = {"type": self.type, **self.design()}
         if self.saturation is not None:
