@@ -100,6 +100,7 @@ export const api = {
   probe: (body) => request("POST", "/probes", { body }),
   simulate: (body, signal) => request("POST", "/simulations", { body, signal }),
   convergence: (body, signal) => request("POST", "/convergence", { body, signal }),
+  boundary: (body, signal) => request("POST", "/convergence/boundary", { body, signal }),
 
   createSession: (body) => request("POST", "/sessions", { body }),
   session: (id) => request("GET", `/sessions/${encodeURIComponent(id)}`),

@@ -8,6 +8,13 @@ import { channelLabel, fmt, powerOfTen } from "./format.js";
 
 const P = () => window.Plotly;
 
+/** The time axis's unit, the plant's (set when a plant is chosen). */
+let plotTimeUnit = "s";
+const timeUnit = () => plotTimeUnit;
+export function setTimeUnit(unit) {
+  plotTimeUnit = unit || "s";
+}
+
 export const PID_COLOR = "#2f7de1";
 export const BASE_COLOR = "#e07b39";
 const PALETTE = [
@@ -285,7 +292,7 @@ export function channelsFigure(channels, series, { empty = "No trajectory yet", 
   return (t) => {
     if (!series.some((s) => s.t && s.t.length)) return emptyFigure(t, empty);
     const n = Math.max(1, channels.length);
-    const { layout, ids } = rows(t, n, channels.map(channelLabel), "t [s]");
+    const { layout, ids } = rows(t, n, channels.map(channelLabel), `t [${timeUnit()}]`);
     const data = [];
     series.forEach((s, si) => {
       channels.forEach((ch, j) => {
@@ -314,11 +321,12 @@ export function channelsFigure(channels, series, { empty = "No trajectory yet", 
 function gainUnit(kind, input, output) {
   const u = input.unit || "";
   const y = output.unit || "";
-  if (!u && !y) return kind === "Ki" ? "1/s" : kind === "Kd" ? "s" : "";
+  const s = timeUnit();
+  if (!u && !y) return kind === "Ki" ? `1/${s}` : kind === "Kd" ? s : "";
   const over = (a, b) => (b ? `${a || "1"}/${b}` : a);
   if (kind === "Kp") return over(u, y);
-  if (kind === "Ki") return over(u, y ? `(${y}·s)` : "s");
-  return over(u ? `${u}·s` : "s", y);
+  if (kind === "Ki") return over(u, y ? `(${y}·${s})` : s);
+  return over(u ? `${u}·${s}` : s, y);
 }
 
 const GAIN_KINDS = [["Kp", "K_P"], ["Ki", "K_I"], ["Kd", "K_D"]];
@@ -394,7 +402,7 @@ export function probeFigure(trace, inputs, outputs, pulseTimes = []) {
       const name = g.kind === "u" && g.items.length > 1 ? "inputs u" : chans[g.items[0]].name;
       return g.unit ? `${name} [${g.unit}]` : name;
     });
-    const { layout, ids } = rows(t, groups.length, titles, "t [s]");
+    const { layout, ids } = rows(t, groups.length, titles, `t [${timeUnit()}]`);
     const data = [];
     groups.forEach((g, r) => {
       const chans = g.kind === "u" ? inputs : outputs;

@@ -139,6 +139,7 @@ def comparison_labels(run: Any) -> dict[str, Any]:
                      "best_episode": best or None, "learned": best >= 2 and not diverged,
                      "marks": not diverged},
         "cost_definition": cost_definition(run),
+        "conventions": conventions_document(run.conventions),
         "information": info,
         "measurement_noise": noisy,
         "equal_information_baseline": offered,

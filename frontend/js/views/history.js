@@ -222,9 +222,10 @@ function scenarioWords(sc, plant) {
   const d = sc.disturbance || { type: "none" };
   let dist = "no disturbance";
   if (d.type === "wave") dist = `wave ${vec(d.amplitude)}${unit} at ${fmt(d.frequency)} Hz`;
-  else if (d.type === "step") dist = `step ${vec(d.amplitude)}${unit} at ${fmt(d.time)} s`;
+  const tu = (plant && plant.time_unit) || "s";
+  if (d.type === "step") dist = `step ${vec(d.amplitude)}${unit} at ${fmt(d.time)} ${tu}`;
   const noise = Array.isArray(sc.noise_std) && sc.noise_std.some((x) => x > 0) ? `; noise σ ${vec(sc.noise_std)}` : "";
-  return `${fmt(sc.duration)} s, control from ${fmt(sc.control_start)} s; ${dist}${noise}`;
+  return `${fmt(sc.duration)} ${tu}, control from ${fmt(sc.control_start)} ${tu}; ${dist}${noise}`;
 }
 
 function closeCompare() {

@@ -9,6 +9,8 @@ import { store } from "../store.js";
 import { TERMINAL } from "../status.js";
 import { readJacobian, readGradient } from "./probe.js";
 import { readScenario } from "./scenario.js";
+import { boundaryWords, settingsKey } from "../boundary.js";
+import { setTimeUnit } from "../plots.js";
 
 const vectors = {};
 let plantDoc = null;
@@ -22,6 +24,9 @@ export function initLearning({ onStart, onStop }) {
   });
   $("[data-stop]").addEventListener("click", () => onStop());
   $("#ln-eta").addEventListener("input", scheduleConvergence);
+  $("[data-boundary-run]").addEventListener("click", measureBoundary);
+  form().addEventListener("input", showBoundary);
+  form().addEventListener("change", showBoundary);
   $("[data-jhat-editor]").addEventListener("input", scheduleConvergence);
   store.on("jacobian", scheduleConvergence);
   store.on("plant", build);
@@ -49,6 +54,12 @@ function build(doc) {
   const eq40 = $("[data-eq40]");
   eq40.hidden = eq40.disabled = !paperGains(doc);
   $("[data-init-gains]").value = "zero";
+  $("[data-integral-start]").value = "control_start";
+  $("[data-derivative]").value = "error";
+  for (const el of $$("[data-time-unit]")) el.textContent = doc.time_unit || "s";
+  setTimeUnit(doc.time_unit);
+  measured = null;
+  showBoundary();
   offerLastGains(store.get("lastGains"));
   primeLastGains(doc);
   clearErrors(form());
@@ -110,6 +121,8 @@ export function readSessionBody(errors) {
   body.jacobian = readJacobian(errors);
   Object.assign(body, readGradient()); // the probe's horizon or Markov parameters, if any
   body.initial_gains = initialGains();
+  body.integral_start = $("[data-integral-start]").value;
+  body.derivative = $("[data-derivative]").value;
   return body;
 }
 
@@ -120,7 +133,71 @@ export function fillLearning(req) {
   for (const key of ["W_P", "W_I", "W_D"]) if (w[key]) vectors[key].set(weightVector(w[key]));
   if (req.eta !== undefined) $("#ln-eta").value = req.eta;
   if (req.max_episodes !== undefined) $("#ln-episodes").value = req.max_episodes;
+  $("[data-integral-start]").value = req.integral_start || "control_start";
+  $("[data-derivative]").value = req.derivative || "error";
   scheduleConvergence();
+  showBoundary();
+}
+
+/* --------------------------------------------------------- measured η boundary */
+
+/** The last measurement: {result, key} (key: the session body without η it was measured for). */
+let measured = null;
+let boundaryCtrl = null;
+
+async function measureBoundary() {
+  const errors = [];
+  const body = readSessionBody(errors);
+  const busy = $("[data-boundary-busy]");
+  if (errors.length) {
+    busy.textContent = "Fix the highlighted fields first.";
+    return;
+  }
+  if (boundaryCtrl) boundaryCtrl.abort();
+  const ctrl = new AbortController();
+  boundaryCtrl = ctrl;
+  $("[data-boundary-run]").disabled = true;
+  busy.textContent = "measuring… (runs the learning at a ladder of η)";
+  try {
+    const res = await api.boundary(body, ctrl.signal);
+    if (ctrl.signal.aborted) return;
+    measured = { result: res.measured, key: settingsKey(body) };
+    busy.textContent = `measured in ${fmt(res.measured.seconds, 2)} s`;
+  } catch (err) {
+    if (err.name === "AbortError") return;
+    const msg = err.fieldErrors && err.fieldErrors.length ? err.fieldErrors.map((e) => e.msg).join(" ") : err.message;
+    busy.textContent = `could not measure: ${msg}`;
+  } finally {
+    if (boundaryCtrl === ctrl) boundaryCtrl = null;
+    $("[data-boundary-run]").disabled = false;
+    showBoundary();
+  }
+}
+
+/** The boundary next to η: inside or outside, the episode where the next η up diverges. */
+function showBoundary() {
+  const box = $("[data-boundary]");
+  const value = $("[data-boundary-value]");
+  const verdictEl = $("[data-boundary-verdict]");
+  if (!measured) {
+    box.dataset.state = "unknown";
+    value.textContent = "—";
+    verdictEl.textContent = "Not measured yet: “Measure boundary” runs these settings' learning at a ladder of η and finds where it starts to diverge.";
+    return;
+  }
+  const errors = [];
+  const body = readSessionBody(errors);
+  if (settingsKey(body) !== measured.key) {
+    box.dataset.state = "stale";
+    value.textContent = boundaryWords(measured.result).value;
+    verdictEl.textContent = "The settings changed since the measurement (other than η): measure again.";
+    return;
+  }
+  const words = boundaryWords(measured.result, body.eta);
+  box.dataset.state = { inside: "ok", outside: "bad", between: "slow" }[words.state] || "unknown";
+  box.dataset.where = words.state;
+  value.textContent = words.value;
+  verdictEl.textContent = words.text;
 }
 
 /* --------------------------------------------------------- convergence indicator */
@@ -171,19 +248,22 @@ export function verdict(c) {
   const etaMax = c.eta_max;
   if (rho < 1) {
     if (1 - rho < 1e-3) {
-      return `Converges, slowly: ρ is just below 1, so each correction removes only a small part of the error.${
-        etaMax ? ` Any η below ${fmt(etaMax)} is safe; a larger one learns faster.` : ""
-      }`;
+      return `Eq. 21 holds, barely: ρ is just below 1, so each output correction removes only a small part of the error.${
+        etaMax ? ` Eq. 21 allows any η below ${fmt(etaMax)}.` : ""
+      } It does not promise the gain learning converges: see the measured boundary.`;
     }
-    return "Converges: ρ < 1, so every correction shrinks the error.";
+    return "Eq. 21 holds: ρ < 1 for the output correction. It does not promise the gain learning converges: see the measured boundary.";
   }
   if (etaMax === null || etaMax === undefined || etaMax <= 0) {
     return "Will not converge for any η with this Ĵ: J Ĵᵀ has an eigenvalue that is not positive. Check the signs of Ĵ.";
   }
-  return `Will not converge: ρ ≥ 1 at this η. Choose η below ${fmt(etaMax)}.`;
+  return `Eq. 21 fails: ρ ≥ 1 at this η (its range is η < ${fmt(etaMax)}). This alone does not mean the gain learning diverges: see the measured boundary.`;
 }
 
 function renderConvergence(c, note) {
+  if (c && typeof c.label === "string" && c.label) {
+    $("[data-conv-label]").textContent = `A heuristic: ${c.label}`;
+  }
   const rhoEl = $("[data-conv-rho]");
   const rangeEl = $("[data-conv-range]");
   const verdictEl = $("[data-conv-verdict]");

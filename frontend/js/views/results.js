@@ -3,14 +3,18 @@
 import { h, fmt } from "../dom.js";
 import { matrixTable } from "../matrix.js";
 
+/** The metric rows; `unit(signalUnit, timeUnit)` is the unit shown beside the name. */
 const METRICS = [
-  { key: "iae", label: "IAE", per: "outputs", unit: (u) => (u ? `${u}·s` : "s") },
-  { key: "ise", label: "ISE", per: "outputs", unit: (u) => (u ? `${u}²·s` : "s") },
-  { key: "itae", label: "ITAE", per: "outputs", unit: (u) => (u ? `${u}·s²` : "s²") },
-  { key: "settling_time", label: "Settling time", per: "outputs", unit: () => "s" },
+  { key: "iae", label: "IAE", per: "outputs", unit: (u, t) => (u ? `${u}·${t}` : t) },
+  { key: "ise", label: "ISE", per: "outputs", unit: (u, t) => (u ? `${u}²·${t}` : t) },
+  { key: "itae", label: "ITAE", per: "outputs", unit: (u, t) => (u ? `${u}·${t}²` : `${t}²`) },
+  { key: "settling_time", label: "Settling time", per: "outputs", unit: (u, t) => t },
   { key: "max_abs_u", label: "max |u|", per: "inputs", unit: (u) => u || "" },
-  { key: "control_energy", label: "Control energy ∫u² dt", per: "inputs", unit: (u) => (u ? `${u}²·s` : "s") },
+  { key: "control_energy", label: "Control energy ∫u² dt", per: "inputs", unit: (u, t) => (u ? `${u}²·${t}` : t) },
 ];
+
+/** The plant's time unit ("s" unless it says "min"). */
+export const timeUnit = (plant) => (plant && plant.time_unit) || "s";
 
 /** Name of the baseline controller in tables and legends. */
 export function baselineName(controller) {
@@ -41,13 +45,48 @@ function cell(value, key, isBetter) {
 }
 
 /**
- * The comparison table. `comparison`: {pid, baseline} metrics; `plant`: the plant document.
- * `names`: column titles, default ["Learned PID", baseline name].
+ * Column titles: the comparison's own labels (which gains, which information) when it has
+ * them, else `names`. A diverged session's PID column is never called "Learned PID".
+ */
+export function comparisonNames(comparison, names = ["Learned PID", "LQR"]) {
+  const labels = (comparison && comparison.labels) || {};
+  const learning = (comparison && comparison.learning) || {};
+  let pid = labels.pid || names[0];
+  if (learning.diverged && /learned/i.test(pid)) pid = "PID kept after divergence";
+  return [pid, labels.baseline || names[1]];
+}
+
+/** Whether ✓ marks may be given: not when learning diverged (the kept gains are not a result). */
+export const marksAllowed = (comparison) => !(comparison && comparison.learning && comparison.learning.marks === false);
+
+/** The sentences under the table: what blew up (the episode guard) and what is unstable (eigenvalues). */
+export function warnings(comparison, names) {
+  const out = [];
+  const title = (k) => (k === "pid" ? names[0] : names[1]);
+  const blew = ["pid", "baseline"].filter((k) => comparison[k] && comparison[k].blew_up === true);
+  if (blew.length) {
+    const why = blew.map((k) => `${title(k)}${comparison[k].blew_up_reason ? ` (${comparison[k].blew_up_reason})` : ""}`).join(" and ");
+    out.push(`Blew up: ${why}; metrics cover the run until it was cut.`);
+  }
+  const unstable = ["pid", "baseline"].filter((k) => comparison[k] && comparison[k].stable === false);
+  if (unstable.length) {
+    out.push(`Unstable closed loop (an eigenvalue with |z| ≥ 1): ${unstable.map(title).join(" and ")}.`);
+  }
+  return out;
+}
+
+/**
+ * The comparison table. `comparison`: {pid, baseline} metrics and the words of the session
+ * (labels, evaluated, cost_definition, information, learning, notes); `plant`: the plant document.
+ * `names`: column titles when the comparison has no labels, default ["Learned PID", baseline name].
  */
 export function comparisonTable(comparison, plant, names = ["Learned PID", "LQR"]) {
-  const table = h("table", { class: "comparison", dataset: { comparison: "" } });
+  names = comparisonNames(comparison, names);
+  const marks = marksAllowed(comparison);
+  const tu = timeUnit(plant);
+  const table = h("table", { class: "comparison", dataset: { comparison: "", marks: String(marks) } });
   table.append(
-    h("caption", {}, "Over the control-on window; lower is better (✓ marks the better value)."),
+    h("caption", {}, marks ? "Over the control-on window; lower is better (✓ marks the better value)." : "Over the control-on window; lower is better. No ✓ marks: learning diverged, so the PID column shows the gains kept, not a learned result."),
     h(
       "thead",
       {},
@@ -56,8 +95,8 @@ export function comparisonTable(comparison, plant, names = ["Learned PID", "LQR"
         {},
         h("th", { attrs: { scope: "col" } }, "Metric"),
         h("th", { attrs: { scope: "col" } }, "Channel"),
-        h("th", { attrs: { scope: "col" }, class: "num" }, names[0]),
-        h("th", { attrs: { scope: "col" }, class: "num" }, names[1]),
+        h("th", { attrs: { scope: "col" }, class: "num", dataset: { column: "pid" } }, names[0]),
+        h("th", { attrs: { scope: "col" }, class: "num", dataset: { column: "baseline" } }, names[1]),
       ),
     ),
   );
@@ -70,8 +109,8 @@ export function comparisonTable(comparison, plant, names = ["Learned PID", "LQR"
     channels.forEach((ch, i) => {
       const va = Array.isArray(a) ? a[i] : null;
       const vb = Array.isArray(b) ? b[i] : null;
-      const win = better(va, vb);
-      const unit = m.unit(ch.unit);
+      const win = marks ? better(va, vb) : null;
+      const unit = m.unit(ch.unit, tu);
       body.append(
         h(
           "tr",
@@ -87,12 +126,12 @@ export function comparisonTable(comparison, plant, names = ["Learned PID", "LQR"
   const ca = comparison.pid && comparison.pid.cost;
   const cb = comparison.baseline && comparison.baseline.cost;
   if (typeof ca === "number" || typeof cb === "number") {
-    const win = better(ca, cb);
+    const win = marks ? better(ca, cb) : null;
     body.append(
       h(
         "tr",
         { dataset: { metric: "cost", channel: "all" }, class: "group-start" },
-        h("th", { attrs: { scope: "row" } }, "Episode cost", h("span", { class: "unit" }, " [weighted]")),
+        h("th", { attrs: { scope: "row" } }, "Episode cost, gains frozen", h("span", { class: "unit" }, " [weighted]")),
         h("td", {}, "all outputs"),
         cell(ca ?? null, "cost", win === "a"),
         cell(cb ?? null, "cost", win === "b"),
@@ -100,14 +139,35 @@ export function comparisonTable(comparison, plant, names = ["Learned PID", "LQR"
     );
   }
   table.append(body);
-  const unstable = ["pid", "baseline"].filter((k) => comparison[k] && comparison[k].stable === false);
-  if (!unstable.length) return table;
+  const words = comparisonWords(comparison, names);
+  const warn = warnings(comparison, names);
   return h(
     "div",
-    {},
+    { dataset: { comparisonBlock: "" } },
     table,
-    h("p", { class: "field-error" }, `Unstable closed loop: ${unstable.map((k) => (k === "pid" ? names[0] : names[1])).join(" and ")}; metrics cover the run until it was cut.`),
+    warn.map((text) => h("p", { class: "field-error", dataset: { comparisonWarning: "" } }, text)),
+    words,
   );
+}
+
+/** What the table evaluates, which cost, which information each side used, the conventions. */
+function comparisonWords(comparison, names) {
+  const rows = [];
+  const ev = comparison.evaluated || {};
+  const info = comparison.information || {};
+  if (ev.pid) rows.push([`${names[0]}`, ev.pid, "evaluated-pid"]);
+  if (info.pid || info.baseline) {
+    if (info.pid) rows.push([`${names[0]} sees`, info.pid, "information-pid"]);
+    if (info.baseline) rows.push([`${names[1]} sees`, info.baseline, "information-baseline"]);
+  }
+  if (comparison.cost_definition) rows.push(["Episode cost", comparison.cost_definition, "cost-definition"]);
+  const conv = comparison.conventions;
+  if (conv) rows.push(["Conventions", `${conv.integral_meaning}; ${conv.derivative_meaning}.`, "conventions"]);
+  if (!rows.length && !(comparison.notes || []).length) return null;
+  const dl = h("dl", { class: "comparison-words" });
+  for (const [term, text, key] of rows) dl.append(h("dt", {}, term), h("dd", { dataset: { words: key } }, text));
+  const notes = (comparison.notes || []).map((n) => h("p", { class: "hint", dataset: { comparisonNote: "" } }, n));
+  return h("div", {}, dl, notes);
 }
 
 /** K_P, K_I, K_D as matrices (rows: inputs, columns: outputs). */

@@ -398,7 +398,7 @@ function renderResults(s, doc) {
   if (doc.comparison) {
     const req = doc.request || {};
     replace($("[data-comparison]"), comparisonTable(doc.comparison, plant, ["Learned PID", baselineName(req.baseline)]));
-    note.textContent = "Learned PID against the baseline on the same scenario. Lower is better for every metric.";
+    note.textContent = "The PID's gains against the baseline on the same scenario, each held fixed. Lower is better for every metric.";
   } else {
     replace($("[data-comparison]"), h("p", { class: "muted" }, TERMINAL.has(doc.status) ? "No comparison for this session (no episode completed)." : ""));
   }
