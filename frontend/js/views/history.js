@@ -100,8 +100,8 @@ export async function refreshHistory() {
         h(
           "tr",
           {},
-          ["Compare", "Actions", "Created", "Plant", "Status", "Episodes", "Best cost", "Reason"].map((t) =>
-            h("th", { attrs: { scope: "col" }, class: t === "Episodes" || t === "Best cost" ? "num" : "" }, t),
+          ["Compare", "Actions", "Created", "Plant", "Status", "Episodes", "Best cost while learning", "Reason"].map((t) =>
+            h("th", { attrs: { scope: "col" }, class: t === "Episodes" || t.startsWith("Best cost") ? "num" : "" }, t),
           ),
         ),
       ),

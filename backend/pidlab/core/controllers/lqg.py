@@ -84,8 +84,10 @@ class Lqg(Controller):
 
     def simulate(self, plant: Plant, scenario: Scenario, law: LearningLaw | None, *,
                  cost_limit: float, integral_start: str, derivative: str) -> Trajectory:
-        """One episode of the plant under this LQG (see the module's equations)."""
-        return _episode(self, plant, scenario, law, cost_limit, integral_start, derivative)
+        """One episode of the plant under this LQG (see the module's equations); a loop that
+        overflows is cut by the guard (non-finite), as the engine cuts it."""
+        with np.errstate(all="ignore"):
+            return _episode(self, plant, scenario, law, cost_limit, integral_start, derivative)
 
 
 def build(plant: Plant, spec: Spec) -> Lqg:
