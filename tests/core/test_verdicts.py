@@ -121,3 +121,17 @@ def test_messages_of_a_plant_in_minutes_say_min():
     with pytest.raises(ValueError) as err:
         jobs.run_simulation({"plant": WOOD_BERRY, "scenario": {"duration": 10, "control_start": 20}})
     assert "(10 min)" in err.value.msg
+
+
+def test_warmup_loads_the_loop_of_every_convention_set():
+    from pidlab.core.engine import Conventions
+    from pidlab.core.engine import loop as engine_loop
+    from pidlab.core.plants import catalog
+
+    jobs.warmup()
+    for plant_id in catalog.plant_ids():
+        kind = type(catalog.get_plant(plant_id).kernel_model().dynamics)
+        for integral_from_t0 in (False, True):
+            for on_measurement in (False, True):
+                key = (kind, Conventions(integral_from_t0, on_measurement))
+                assert key in engine_loop._LOOPS
