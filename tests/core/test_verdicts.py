@@ -133,5 +133,6 @@ def test_warmup_loads_the_loop_of_every_convention_set():
         kind = type(catalog.get_plant(plant_id).kernel_model().dynamics)
         for integral_from_t0 in (False, True):
             for on_measurement in (False, True):
-                key = (kind, Conventions(integral_from_t0, on_measurement))
-                assert key in engine_loop._LOOPS
+                for delayed in (False, True):  # the paper's loop and the delayed-regressor one
+                    key = (kind, Conventions(integral_from_t0, on_measurement), delayed)
+                    assert key in engine_loop._LOOPS

@@ -38,13 +38,13 @@ from pidlab.contract.types import (
     tagged_union,
 )
 from pidlab.core import controllers, disturbances
-from pidlab.core.disturbances.output import Spec as OutputDisturbanceSpec
 from pidlab.core.controllers.pid import (
     DERIVATIVE_DOC,
     INTEGRAL_START_DOC,
     Derivative,
     IntegralStart,
 )
+from pidlab.core.disturbances.output import Spec as OutputDisturbanceSpec
 
 # Example bodies for the OpenAPI page (and schemathesis's example phase).
 _J_EQ33 = [[8.3e-05, 6.3e-05], [-2.9e-04, 3.69e-04]]
