@@ -3,6 +3,8 @@ real ``pidlab serve``): MATLAB's tf notation and the textbook one, and the error
 
 from __future__ import annotations
 
+import re
+
 import pytest
 from playwright.sync_api import Page, expect
 
@@ -69,3 +71,24 @@ def test_pasted_tf_matrix_becomes_the_plant(lab: tuple[Page, Recorder]) -> None:
     expect(page.locator(".field", has=g).locator(".field-error")).to_contain_text("nearest dt")
     # the browser logs the deliberate 422 itself; nothing else may reach the console
     assert [e for e in rec.console_errors if "status of 422" not in e] == [], rec.console_errors
+
+
+def test_wood_berry_from_the_catalog_probes_and_learns(lab: tuple[Page, Recorder]) -> None:
+    page, rec = lab
+    plant = page.get_by_label("Plant", exact=True)
+    label = next(o for o in plant.locator("option").all_inner_texts() if "Wood" in o)
+    plant.select_option(label=label)
+    info = page.locator("[data-plant-info]")
+    expect(info).to_contain_text("Δt = 1 min")
+    expect(info).to_contain_text("reflux")
+    page.get_by_label("Max episodes").fill("5")
+
+    def is_create(r):  # type: ignore[no-untyped-def]
+        return r.url.endswith("/api/sessions") and r.request.method == "POST"
+
+    with page.expect_response(is_create) as resp:
+        page.get_by_role("button", name="Start learning").click()
+    assert resp.value.status in (201, 202), resp.value.text()
+    expect(page.get_by_role("status")).to_have_text(re.compile(r"^(converged|max_episodes)$"),
+                                                    timeout=90_000)
+    assert rec.console_errors == []
