@@ -97,6 +97,8 @@ PROMISES: dict[str, Callable[[dict[str, Any]], None]] = {
     "gradient-wood-berry-one-step": _refused_no_one_step_gradient,
     "gradient-wood-berry-horizon": _beats_lqr_baseline,
     "gradient-wood-berry-impulse": _beats_lqr_baseline,
+    "wood-berry-lqr": _stable,
+    "wood-berry-lqg": _stable,
 }
 #: Presets whose promise is a refusal (the request is a 422 by design).
 REFUSED = {"gradient-wood-berry-one-step"}
