@@ -29,6 +29,7 @@ from pidlab.core import analysis, boundary, gradient, learning, verdicts
 from pidlab.core.controllers import Controller, checked_controller
 from pidlab.core.controllers.pid import Pid
 from pidlab.core.errors import ParameterError, PidlabError
+from pidlab.core.learning import FRAME_POINTS
 from pidlab.core.metrics import metrics
 from pidlab.core.plants import catalog as plants
 from pidlab.core.plants.base import Plant
@@ -192,6 +193,9 @@ class SessionRun:
         self._failure: str | None = None
         self._outcome: dict[str, Any] | None = None
         self._lock = threading.Lock()
+        self._baseline: Trajectory | None = None
+        self._baseline_lock = threading.Lock()
+        self._fixed_best: Trajectory | None = None
 
     # -- running -------------------------------------------------------------------
     def __iter__(self) -> Iterator[learning.EpisodeRecord]:
@@ -215,9 +219,37 @@ class SessionRun:
         return self.learner.best_gains().to_dict()
 
     def best_trajectory(self) -> dict[str, Any] | None:
-        """Full-resolution {t, y, u} of the lowest-cost episode (None before the first)."""
-        traj = self.learner.best_trajectory
+        """Full-resolution {t, y, u} of the comparison's fixed-gain run of the best gains.
+
+        The run the comparison's ``pid`` metrics describe (the best gains held fixed, no
+        learning), so the exported trajectory and the comparison agree; ``None`` before
+        :meth:`outcome` (a session that failed has no comparison and no trajectory).
+        """
+        traj = self._fixed_best
         return None if traj is None else traj.to_dict()
+
+    def baseline_trajectory(self) -> Trajectory:
+        """The baseline controller on this scenario (computed once, from any thread).
+
+        The stream's ``start`` frame shows it, and the comparison's ``baseline`` metrics
+        are of this same run.
+        """
+        with self._baseline_lock:
+            if self._baseline is None:
+                conv = verdicts.episode_conventions(self.baseline, self.conventions)
+                self._baseline = simulate(
+                    self.plant, self.scenario, self.baseline, self.law,
+                    integral_start=conv["integral_start"], derivative=conv["derivative"])
+            return self._baseline
+
+    def diverged_episode(self) -> dict[str, Any] | None:
+        """The episode that diverged, cut where the guard tripped (display resolution)."""
+        if self.learner.diverged is None:
+            return None
+        index, traj = self.learner.diverged
+        return {"index": index, "reason": traj.reason or "the gains became infinite",
+                "cost": traj.cost if np.isfinite(traj.cost) else None,
+                **traj.to_dict(FRAME_POINTS)}
 
     # -- results -------------------------------------------------------------------
     def summary(self) -> dict[str, Any]:
@@ -231,6 +263,7 @@ class SessionRun:
             "convergence": (self.convergence if measured is None
                             else {**self.convergence, "measured": measured}),
             "comparison": self._outcome["comparison"] if self._outcome else None,
+            "diverged_episode": self.diverged_episode(),
             "jacobian": self.jacobian.tolist(),
             "probe": self.probe,
             "gradient": self.gradient.to_dict(),
@@ -258,10 +291,16 @@ class SessionRun:
         out: dict[str, Any] = {}
         for name, ctrl, loop in (("pid", pid, loops["best"]),
                                  ("baseline", self.baseline, loops["baseline"])):
-            conv = verdicts.episode_conventions(ctrl, self.conventions)
-            traj = simulate(self.plant, self.scenario, ctrl, self.law,
-                            integral_start=conv["integral_start"], derivative=conv["derivative"])
+            if name == "baseline":
+                traj = self.baseline_trajectory()
+            else:
+                conv = verdicts.episode_conventions(ctrl, self.conventions)
+                traj = self._fixed_best = simulate(
+                    self.plant, self.scenario, ctrl, self.law,
+                    integral_start=conv["integral_start"], derivative=conv["derivative"])
             out[name] = _trajectory_metrics(self.plant, traj)
+            # the run itself at display resolution (the stream's start and end frames)
+            out[name]["trajectory"] = traj.to_dict(FRAME_POINTS)
             out[name]["cost"] = traj.cost if np.isfinite(traj.cost) else None
             # stable: the closed loop's eigenvalues (core.analysis); the episode guard is
             # reported apart, as blew up with its reason

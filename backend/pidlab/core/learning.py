@@ -150,6 +150,8 @@ class Learner:
         self.best_episode = 0
         self._best_gains = pid.gains.copy()
         self.best_trajectory: Trajectory | None = None
+        #: (index, trajectory cut where the guard tripped) of the episode that diverged
+        self.diverged: tuple[int, Trajectory] | None = None
         self._stop = threading.Event()
 
     def stop(self) -> None:
@@ -173,6 +175,7 @@ class Learner:
             gains_ok = all(np.isfinite(m).all() for m in (learned.Kp, learned.Ki, learned.Kd))
             if traj.diverged or not gains_ok or not np.isfinite(traj.cost):
                 what = traj.reason or "the gains became infinite"
+                self.diverged = (index, traj)
                 self._end(SessionStatus.DIVERGED, self._diverged_reason(index, what))
                 return
             self.gains = learned

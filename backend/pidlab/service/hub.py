@@ -61,6 +61,25 @@ class Subscriber:
             await self._wakeup.wait()
 
 
+class Watcher:
+    """A paced reader's wake-up call: told that a frame or the end arrived, holding nothing.
+
+    A paced reader lags the session by design (it may be minutes behind a session that
+    ended long ago), so it keeps no queue that could overflow; it reads what it needs by
+    position with :meth:`Hub.snapshot` (and from the store what was let go).
+    """
+
+    def __init__(self, loop: asyncio.AbstractEventLoop) -> None:
+        self.loop = loop
+        self.wakeup = asyncio.Event()
+
+    def _offer(self, text: str) -> None:
+        self.wakeup.set()
+
+    def _finish(self, end_text: str) -> None:
+        self.wakeup.set()
+
+
 class Hub:
     """Frames of one session so far, plus the subscribers waiting for more.
 
@@ -106,6 +125,24 @@ class Hub:
                 self._subscribers.add(sub)
         return n_stored, backlog, sub
 
+    def watch(self) -> Watcher:
+        """Register a :class:`Watcher` on the running loop (forget it with ``unsubscribe``)."""
+        watcher = Watcher(asyncio.get_running_loop())
+        with self._lock:
+            if self._end is None:
+                self._subscribers.add(watcher)  # type: ignore[arg-type]  # same two callbacks
+        return watcher
+
+    def snapshot(self, after: int) -> tuple[int, list[str], str | None]:
+        """(n_stored, the in-memory frames after position ``after``, the end frame or None).
+
+        Positions count published frames from 1 (a session's episode indices). Frames up
+        to ``n_stored`` are in the store only; the list starts at ``max(after, n_stored) + 1``.
+        """
+        with self._lock:
+            skip = max(0, after - self._n_stored)
+            return self._n_stored, self._frames[skip:], self._end
+
     def persisted(self, n: int) -> None:
         """The first ``n`` frames are committed to the store: stop holding them."""
         with self._lock:
@@ -114,10 +151,10 @@ class Hub:
                 del self._frames[:drop]
                 self._n_stored += drop
 
-    def unsubscribe(self, sub: Subscriber) -> None:
+    def unsubscribe(self, sub: Subscriber | Watcher) -> None:
         """Forget a subscriber (idempotent)."""
         with self._lock:
-            self._subscribers.discard(sub)
+            self._subscribers.discard(sub)  # type: ignore[arg-type]
 
     def publish(self, text: str) -> None:
         """Hand one frame to every subscriber (thread-safe, never blocks on a reader)."""

@@ -11,7 +11,9 @@ from starlette.concurrency import run_in_threadpool
 from starlette.datastructures import Headers
 from starlette.websockets import WebSocketDisconnect
 
+from pidlab.api import paced_stream
 from pidlab.api.middleware import IDENTITY_SCOPE_KEY
+from pidlab.core.errors import ParameterError
 from pidlab.service.hub import Hub, StreamLimit, Subscriber, SubscriberDropped
 from pidlab.service.identity import Identity
 from pidlab.service.sessions import SessionManager, end_frame
@@ -20,6 +22,7 @@ from pidlab.service.settings import Settings
 log = logging.getLogger("pidlab.stream")
 router = APIRouter(prefix="/api/sessions", tags=["stream"])
 
+CLOSE_BAD_QUERY = 4400  # like HTTP 400: a query parameter (pace, episode) is malformed
 CLOSE_UNAUTHORIZED = 4401
 CLOSE_FORBIDDEN_ORIGIN = 4403
 CLOSE_NOT_FOUND = 4404
@@ -112,6 +115,15 @@ async def stream(websocket: WebSocket, session_id: str) -> None:
     if not identity.authorized:
         await websocket.close(code=CLOSE_UNAUTHORIZED, reason="this server needs the access code")
         return
+    query = websocket.query_params
+    paced: paced_stream.Options | None = None
+    if "pace" in query or "episode" in query:
+        try:
+            paced = paced_stream.options(query.get("pace"), query.get("episode"))
+        except ParameterError as err:
+            await websocket.close(code=CLOSE_BAD_QUERY,
+                                  reason=err.msg.encode()[:120].decode(errors="ignore"))
+            return
     limit: StreamLimit = app.state.streams
     if not limit.open(identity.id):
         await websocket.close(code=CLOSE_TOO_MANY, reason=f"too many open streams (at most "
@@ -123,16 +135,21 @@ async def stream(websocket: WebSocket, session_id: str) -> None:
         await websocket.close(code=CLOSE_TOO_MANY, reason=f"too many open streams from your "
                               f"network address (at most {per_address.limit}); try again soon")
         return
-    gone = asyncio.ensure_future(_wait_disconnect(websocket))
+    control = paced_stream.Control(paced.pace) if paced is not None else None
+    gone = asyncio.ensure_future(_wait_disconnect(websocket) if control is None
+                                 else paced_stream.read_controls(websocket, control))
     try:
         active = manager.active(session_id)
-        if active is not None:
+        if paced is not None and control is not None:
+            await paced_stream.stream_paced(websocket, manager, session_id, active, paced,
+                                            control, gone, settings.stream_send_timeout)
+        elif active is not None:
             await _stream_live(websocket, manager, session_id, active.hub, gone, settings)
         else:
             await _stream_stored(websocket, manager, session_id, gone, settings)
-    except (_ClientGone, WebSocketDisconnect):
+    except (_ClientGone, paced_stream.ClientGone, WebSocketDisconnect):
         pass
-    except _TooSlow:
+    except (_TooSlow, paced_stream.TooSlow):
         log.info("stream %s: a send took over %g s; closing", session_id[:8],
                  settings.stream_send_timeout)
         with contextlib.suppress(OSError, RuntimeError, WebSocketDisconnect):  # gone or stuck

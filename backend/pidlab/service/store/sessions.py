@@ -15,7 +15,8 @@ if TYPE_CHECKING:
 
 #: The session-summary fields that change while a session runs (convergence: at its end,
 #: when it measures its η boundary); the rest is its setup.
-PROGRESS_KEYS = frozenset({"gains", "best_episode", "best_cost", "comparison", "convergence"})
+PROGRESS_KEYS = frozenset({"gains", "best_episode", "best_cost", "comparison", "convergence",
+                           "diverged_episode"})
 
 #: Frames read from the database per page when replaying a stream.
 FRAME_PAGE = 64
