@@ -177,14 +177,14 @@ def test_export_json_and_csv(client: httpx.Client) -> None:
     table = np.array(rows[1:], dtype=float)
     assert table.shape == (1501, 5)
     assert_allclose(table[:, 0], np.arange(1501) * 0.01, atol=1e-9)
-    # the best episode's trajectory, at full resolution: its decimated frame (single
-    # precision, for display) agrees to float32 accuracy
-    frames = read_stream_from(client, sid)
-    best = next(f for f in frames if f["index"] == doc["best_episode"])
-    t = np.array(best["t"])
-    rows_at = np.rint(t / 0.01).astype(int)
-    assert_allclose(table[rows_at, 1:3], best["y"], rtol=1e-6, atol=1e-9)
-    assert_allclose(table[rows_at, 3:5], best["u"], rtol=1e-6, atol=1e-6)
+    # the comparison's fixed-gain run of the best gains, at full resolution: the same run
+    # as POST /api/simulations with those gains (the learning episode adapted its gains)
+    req = doc["request"]
+    sim = client.post("/api/simulations", json={
+        "plant": req["plant"], "scenario": req["scenario"],
+        "controller": {"type": "pid", **doc["gains"]}}).json()
+    assert_allclose(table[:, 1:3], sim["y"], rtol=1e-9, atol=1e-12)
+    assert_allclose(table[:, 3:5], sim["u"], rtol=1e-9, atol=1e-9)
 
 
 def read_stream_from(client: httpx.Client, sid: str) -> list[dict[str, Any]]:
@@ -215,7 +215,7 @@ def test_stop_a_running_session(server: LiveServer) -> None:
     assert client.get(f"/api/sessions/{sid}").json()["status"] == "stopped"
     # stopping an ended session changes nothing
     assert client.post(f"/api/sessions/{sid}/stop").json()["status"] == "stopped"
-    # the trajectory export of a stopped session is its best episode so far
+    # the trajectory export of a stopped session is the fixed-gain run of its best gains so far
     assert client.get(f"/api/sessions/{sid}/export",
                       params={"format": "csv", "what": "trajectory"}).status_code == 200
 

@@ -133,10 +133,13 @@ class _Pacer:
         while self.control.paused:
             await _wait(self.control, self.gone, None)
 
+    def _instant(self, index: int) -> bool:
+        return self.control.pace.part(index).unit == "instant"
+
     async def steps(self, index: int, traj: dict[str, Any]) -> None:
         """The step frames of one episode, spread over its wall time at the current pace."""
         await self._unpaused()
-        if self.control.pace.instant:
+        if self._instant(index):
             return
         t = traj.get("t", [])
         e = pacing.errors(traj.get("y", []), self.reference)
@@ -149,7 +152,7 @@ class _Pacer:
             while True:
                 if self.control.version != seen:  # paused, resumed or a new pace
                     await self._unpaused()
-                    if self.control.pace.instant:
+                    if self._instant(index):
                         return
                     seen = self.control.version
                     wall = self.control.pace.wall_seconds(index, span, self.duration)
@@ -163,13 +166,13 @@ class _Pacer:
             await self.send(pacing.step_frame(index, traj, e, a, b, len(t)))
         while True:  # the episode closes when its wall time is up
             delay = base + wall - self.loop.time()
-            if delay <= 0 or self.control.pace.instant:
+            if delay <= 0 or self._instant(index):
                 return
             await _wait(self.control, self.gone, delay)
             if self.control.version != seen:
                 await self._unpaused()
                 seen = self.control.version
-                if self.control.pace.instant:
+                if self._instant(index):
                     return
                 wall = self.control.pace.wall_seconds(index, span, self.duration)
                 base = self.loop.time() - wall  # the last step is out: close now
@@ -309,7 +312,7 @@ async def stream_paced(websocket: WebSocket, manager: SessionManager, session_id
         n_sent = index
         if opts.episode is not None and index != opts.episode:
             continue
-        if not control.pace.instant or control.paused:
+        if not control.pace.instant or control.paused:  # else no need to read the frame
             await pacer.steps(index, orjson.loads(text))
         await pacer.send(text)
     # the end: what the store has now (the manager commits the end before announcing it)

@@ -154,7 +154,7 @@ class Hub:
     def unsubscribe(self, sub: Subscriber | Watcher) -> None:
         """Forget a subscriber (idempotent)."""
         with self._lock:
-            self._subscribers.discard(sub)  # type: ignore[arg-type]
+            self._subscribers.discard(sub)
 
     def publish(self, text: str) -> None:
         """Hand one frame to every subscriber (thread-safe, never blocks on a reader)."""
