@@ -163,3 +163,58 @@ export function openStream(id, { onFrame, onEnd, onClose }) {
     },
   };
 }
+
+/**
+ * The paced stream of a session (docs/api.md, "Paced stream"): every frame goes to `onFrame`;
+ * `send({pause} | {pace} | {skip})` steers it; `onClose({code, ended})` once at the end.
+ */
+export function openPacedStream(id, { pace = "lab", episode = null, onFrame, onClose }) {
+  const proto = location.protocol === "https:" ? "wss:" : "ws:";
+  const query = new URLSearchParams({ pace });
+  if (episode !== null) query.set("episode", String(episode));
+  const ws = new WebSocket(`${proto}//${location.host}${BASE}/sessions/${encodeURIComponent(id)}/stream?${query}`);
+  let closed = false;
+  let ended = false;
+  const pending = [];
+  ws.addEventListener("open", () => {
+    for (const text of pending.splice(0)) ws.send(text);
+  });
+  ws.addEventListener("message", (ev) => {
+    if (closed) return;
+    let frame;
+    try {
+      frame = JSON.parse(ev.data);
+    } catch {
+      return;
+    }
+    if (frame.type === "end") ended = true;
+    if (onFrame) onFrame(frame);
+  });
+  ws.addEventListener("close", (ev) => {
+    if (closed) return;
+    closed = true;
+    if (ev.code === 4401) window.dispatchEvent(new CustomEvent("pidlab:unauthorized"));
+    if (onClose) onClose({ code: ev.code, ended });
+  });
+  ws.addEventListener("error", () => {});
+  return {
+    send(message) {
+      if (closed) return;
+      const text = JSON.stringify(message);
+      if (ws.readyState === WebSocket.OPEN) ws.send(text);
+      else pending.push(text);
+    },
+    close() {
+      if (closed) return;
+      closed = true;
+      try {
+        ws.close(1000);
+      } catch {
+        /* already closing */
+      }
+    },
+    get open() {
+      return !closed;
+    },
+  };
+}

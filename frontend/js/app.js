@@ -11,7 +11,7 @@ import { initScenario, fillScenario } from "./views/scenario.js";
 import { initProbe, setJacobian } from "./views/probe.js";
 import { initLearning, fillLearning } from "./views/learning.js";
 import {
-  initSession, startLearning, stopLearning, openDocument, reset, drawTimes, streamOpen, rememberedSession, rememberSession,
+  initSession, startLearning, stopLearning, openDocument, reset, drawTimes, trajDrawTimes, streamOpen, rememberedSession, rememberSession,
 } from "./views/session.js";
 import { initHistory, refreshHistory } from "./views/history.js";
 import { initInstructor, showInstructor } from "./views/instructor.js";
@@ -185,4 +185,4 @@ async function main() {
 main();
 
 // For debugging in the console and for browser tests (no behaviour depends on it).
-window.pidlab = { store, livePlots, drawTimes, streamOpen };
+window.pidlab = { store, livePlots, drawTimes, trajDrawTimes, streamOpen };

@@ -197,13 +197,14 @@ export function costFigure(series, { empty = "No episodes yet" } = {}) {
     const positive = series.flatMap((s) => s.y).filter((v) => v > 0);
     const data = series.map((s, i) => ({
       type: "scatter",
-      mode: s.x.length > 60 ? "lines" : "lines+markers",
+      mode: s.mode || (s.x.length > 60 ? "lines" : "lines+markers"),
       name: s.name,
       x: s.x,
       y: s.y,
       line: { color: s.color || color(i), width: 2, dash: s.dash || "solid" },
-      marker: { size: 4 },
-      hovertemplate: "%{y:.4g}<extra>" + s.name + "</extra>",
+      marker: { size: s.markerSize || 4, symbol: s.symbol || "circle", color: s.color || color(i) },
+      ...(s.hovertext ? { hovertext: s.x.map(() => s.hovertext) } : {}),
+      hovertemplate: (s.hovertext ? "%{hovertext}" : "%{y:.4g}") + "<extra>" + s.name + "</extra>",
     }));
     return {
       data,

@@ -14,7 +14,9 @@ Pace (the ``pace`` query parameter of the stream), a comma-separated schedule of
 - ``instant``: no step frames, every frame as soon as it can be sent;
 - ``<f>x``: real time times ``f`` (``1x`` = one simulated second per wall second);
 - ``<f>eps``: ``f`` episodes per second;
-- ``lab``: the page's default, ``5x:2,3eps`` (the paper session in about 25 s).
+- ``<f>s``: ``f`` seconds of wall time per episode, whatever its simulated length;
+- ``lab``: the page's default, ``3s:2,3eps``: the first two episodes step by step, three
+  seconds each, then three episodes a second (the paper session in about 23 s).
 """
 
 from __future__ import annotations
@@ -32,15 +34,17 @@ from pidlab.encoding import dumps
 #: episode has fewer samples at display resolution than that).
 FRAMES_PER_SECOND = 25
 #: Named paces.
-NAMED = {"lab": "5x:2,3eps"}
+NAMED = {"lab": "3s:2,3eps"}
 MAX_FACTOR = 1e4
 MAX_RATE = 1e3
-_PART = re.compile(r"^(?P<value>\d+(?:\.\d*)?|\.\d+)(?P<unit>x|eps)(?::(?P<count>\d+))?$")
+MAX_SECONDS = 3600.0
+_PART = re.compile(r"^(?P<value>\d+(?:\.\d*)?|\.\d+)(?P<unit>x|eps|s)(?::(?P<count>\d+))?$")
 
 
 @dataclass(frozen=True)
 class Part:
-    """``unit`` ``"x"`` (real-time factor), ``"eps"`` (episodes per second) or ``"instant"``."""
+    """``unit`` ``"x"`` (real-time factor), ``"eps"`` (episodes per second), ``"s"`` (seconds
+    per episode) or ``"instant"``."""
 
     unit: str
     value: float
@@ -74,9 +78,9 @@ class Pace:
         p = self.part(index)
         if p.unit == "x":
             return max(span, 0.0) / p.value
-        if p.unit == "eps":  # a diverging episode, cut short, takes its share of 1/f
+        if p.unit in ("eps", "s"):  # a diverging episode, cut short, takes its share
             share = min(1.0, max(span, 0.0) / duration) if duration > 0 else 1.0
-            return share / p.value
+            return share / p.value if p.unit == "eps" else share * p.value
         return 0.0
 
 
@@ -96,9 +100,10 @@ def parse_pace(text: str | None) -> Pace:
         if m is None:
             raise ParameterError(
                 f"pace {text!r} is not understood: give instant, a real-time factor like 10x, "
-                "episodes per second like 2eps, or a schedule like 5x:2,3eps", ("pace",))
+                "episodes per second like 2eps, seconds per episode like 3s, or a schedule "
+                "like 3s:2,3eps", ("pace",))
         value, unit = float(m["value"]), m["unit"]
-        top = MAX_FACTOR if unit == "x" else MAX_RATE
+        top = {"x": MAX_FACTOR, "eps": MAX_RATE, "s": MAX_SECONDS}[unit]
         if not 0 < value <= top:
             raise ParameterError(f"pace {item!r}: the number must be above 0 and at most {top:g}",
                                  ("pace",))

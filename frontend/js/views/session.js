@@ -1,6 +1,11 @@
-/** The Lab's current session: start, stream episodes (batched redraws), stop, finish, reopen. */
+/**
+ * The Lab's current session: start (one POST), watch it learn over one paced WebSocket (steps,
+ * episodes, the diverging episode, the end with the comparison), pause, change pace, skip,
+ * replay an episode, stop, reopen. The state is the LabSession object (../session.js); this
+ * view only renders it, and never reads the page back as state.
+ */
 
-import { api, ApiError, openStream } from "../api.js";
+import { api, ApiError, openPacedStream } from "../api.js";
 import { $, h, replace, fmt, coalesce } from "../dom.js";
 import { clearErrors, showApiErrors, showLocalErrors } from "../fields.js";
 import { show, purge, costFigure, channelsFigure, gainsFigure, downloadPng, PID_COLOR, BASE_COLOR } from "../plots.js";
@@ -9,12 +14,15 @@ import { store } from "../store.js";
 import { SessionStatus, TERMINAL, queueWords } from "../status.js";
 import { costSummary, gainsSummary, channelsSummary } from "../summaries.js";
 import { matrixTable } from "../matrix.js";
+import { LabSession, Phase, DEFAULT_PACE } from "../session.js";
 import { readSessionBody } from "./learning.js";
 import { normaliseTrace } from "./trajectory.js";
 import { comparisonTable, gainsBlock, baselineName } from "./results.js";
 
 /** localStorage key of the session shown in the Lab, so a reload shows it again. */
 const LAST_SESSION = "pidlab.lastSession";
+const DIVERGED_COLOR = "#c0392b";
+const PREVIOUS_COLOR = "#9aa3af";
 
 export function rememberSession(id) {
   try {
@@ -46,26 +54,31 @@ const plotEls = () => ({
   inputs: $('[data-plot="inputs"]'),
 });
 
-/** The session shown in the Lab; replaced (and its socket closed) when another is shown. */
+/**
+ * The session shown in the Lab, with what belongs to its view: its socket(s), timers and
+ * what needs redrawing. Replaced (and its sockets closed) when another is shown.
+ */
 let cur = null;
 
 function blank(plant) {
-  return {
-    id: null,
+  const session = new LabSession({ plant });
+  const v = {
+    session,
     plant,
     spec: store.get("plantSpec"),
-    episodes: [],
-    traj: null, // {label, t, y, u}
-    baseline: null, // {label, t, y, u}
-    maxEpisodes: null,
-    doc: null,
     stream: null,
-    poll: null,
+    replayStream: null,
+    queuePoll: null,
+    reconnects: 0,
     dirty: { cost: true, traj: true },
   };
+  listen(v);
+  return v;
 }
 
-const redraw = coalesce(draw, 250);
+/** Trajectories redraw at most ten times a second, the cost and gains four times. */
+const redrawTraj = coalesce(() => draw("traj"), 100);
+const redrawCost = coalesce(() => draw("cost"), 250);
 
 export function initSession({ onFinished } = {}) {
   const els = plotEls();
@@ -78,42 +91,69 @@ export function initSession({ onFinished } = {}) {
     reset(plant);
   });
   finishedHook = onFinished || (() => {});
+  const pace = $("[data-pace]");
+  pace.value = DEFAULT_PACE;
+  pace.addEventListener("change", () => {
+    if (cur) {
+      cur.session.pace = pace.value;
+      if (cur.stream) cur.stream.send({ pace: pace.value });
+    }
+  });
+  $("[data-pause]").addEventListener("click", () => {
+    if (!cur || !cur.stream) return;
+    cur.session.paused = !cur.session.paused;
+    cur.stream.send({ pause: cur.session.paused });
+    renderWatch(cur);
+  });
+  $("[data-skip]").addEventListener("click", () => {
+    if (!cur || !cur.stream) return;
+    cur.session.paused = false;
+    cur.stream.send({ skip: true });
+    renderWatch(cur);
+  });
+  const slider = $("[data-replay-episode]");
+  slider.addEventListener("input", () => {
+    $("[data-replay-label]").textContent = slider.value;
+  });
+  $("[data-replay-play]").addEventListener("click", () => cur && replay(cur, Number(slider.value)));
 }
 let finishedHook = () => {};
 
 /** "Episode cost — <plant name>, session 1a2b3c4d, converged" */
 function pngTitle(key) {
+  const s = cur && cur.session;
   const plant = cur && cur.plant ? cur.plant.name || cur.plant.id : "";
-  const id = cur && cur.id ? `session ${cur.id.slice(0, 8)}` : "";
-  const status = $("[data-status]").textContent;
-  return [PNG_TITLES[key], [plant, id, status].filter(Boolean).join(", ")].filter(Boolean).join(" — ");
+  const id = s && s.id ? `session ${s.id.slice(0, 8)}` : "";
+  return [PNG_TITLES[key], [plant, id, s ? s.status : ""].filter(Boolean).join(", ")].filter(Boolean).join(" — ");
 }
 
-/** Drop the current session from the Lab: close its socket, stop polling, purge its plots. */
+function closeSockets(v) {
+  if (v.stream) v.stream.close();
+  if (v.replayStream) v.replayStream.close();
+  v.stream = null;
+  v.replayStream = null;
+  clearInterval(v.queuePoll);
+}
+
+/** Drop the current session from the Lab: close its sockets, purge its plots. */
 export function reset(plant = store.get("plant")) {
-  if (cur) {
-    if (cur.stream) cur.stream.close();
-    clearInterval(cur.poll);
-    clearInterval(cur.queuePoll);
-  }
+  if (cur) closeSockets(cur);
   for (const el of Object.values(plotEls())) purge(el);
   cur = blank(plant);
   store.set("session", null);
   store.set("running", false);
-  setStatus("");
-  setText("[data-episode-count]", "—");
-  setText("[data-best-cost]", "—");
-  setText("[data-reason]", "—");
-  setText("[data-session-id]", "—");
+  renderStatus(cur);
   replace($("[data-comparison]"));
   replace($("[data-final-gains]"));
   replace($("[data-jhat-used]"));
   for (const el of document.querySelectorAll("[data-summary]")) el.textContent = "";
   $("[data-exports]").hidden = true;
   $("[data-results-note]").textContent = "The comparison appears when a session ends. Lower is better for every metric.";
+  $("[data-diverged-note]").textContent = "";
   if (plant) {
     cur.dirty = { cost: true, traj: true };
-    redraw();
+    redrawCost();
+    redrawTraj();
   }
 }
 
@@ -121,13 +161,101 @@ function setText(sel, text) {
   $(sel).textContent = text;
 }
 
-/** The status element shows exactly the API's status word; a queued session its place in line. */
-function setStatus(word, doc = null) {
+const short = (id) => (id && id.length > 12 ? `${id.slice(0, 8)}…` : id || "—");
+
+/** The one render of the session's status strip and of the buttons that depend on it. */
+function renderStatus(v, queueDoc = null) {
+  const s = v.session;
+  const word = s.status || "";
   const el = $("[data-status]");
-  el.textContent = word || "";
-  el.dataset.word = word || "";
+  el.textContent = word;
+  el.dataset.word = word;
   $("[data-status-empty]").hidden = Boolean(word);
-  $("[data-queue]").textContent = word === SessionStatus.QUEUED ? queueWords(doc) : "";
+  $("[data-queue]").textContent = word === SessionStatus.QUEUED ? queueWords(queueDoc || { status: word, queue_position: v.queuePosition }) : "";
+  setText("[data-reason]", s.reason || "—");
+  setText("[data-session-id]", short(s.id));
+  $("[data-session-id]").title = s.id || "";
+  const n = s.episodes.length;
+  setText("[data-episode-count]", n ? `${n}${s.maxEpisodes ? ` / ${s.maxEpisodes}` : ""}` : "—");
+  const best = s.best;
+  setText("[data-best-cost]", best ? `${fmt(best.cost)} (ep. ${best.index})` : "—");
+  const live = s.phase === Phase.STREAMING || s.phase === Phase.DROPPED;
+  const computing = live && !TERMINAL.has(s.status);
+  $("[data-stop]").disabled = !computing || v.notMine === true;
+  store.set("running", s.phase === Phase.STARTING || computing);
+  renderWatch(v);
+}
+
+/** Pace, pause, skip and the replay slider. */
+function renderWatch(v) {
+  const s = v.session;
+  const streaming = Boolean(v.stream && v.stream.open) && s.phase === Phase.STREAMING;
+  const pause = $("[data-pause]");
+  pause.disabled = !streaming;
+  pause.textContent = s.paused ? "Resume" : "Pause";
+  pause.setAttribute("aria-pressed", String(Boolean(s.paused)));
+  $("[data-skip]").disabled = !streaming;
+  const n = s.episodes.length + (s.diverged ? 1 : 0);
+  const box = $("[data-replay]");
+  box.hidden = !(s.ended && n > 0);
+  const slider = $("[data-replay-episode]");
+  if (s.ended && n > 0) {
+    slider.max = String(n);
+    if (Number(slider.value) > n || v.sliderFresh !== s.id) {
+      slider.value = String(s.result && s.result.best_episode ? s.result.best_episode : n);
+      v.sliderFresh = s.id;
+    }
+    $("[data-replay-label]").textContent = slider.value;
+    $("[data-replay-play]").disabled = Boolean(v.replayStream && v.replayStream.open);
+  }
+  let note = "";
+  if (s.paused) note = "paused";
+  else if (s.replaying) note = `replaying episode ${s.replaying.index}`;
+  else if (s.phase === Phase.STREAMING && TERMINAL.has(s.status) === false && s.current) note = `episode ${s.current.episode}`;
+  setText("[data-watch-note]", note);
+}
+
+/** Session events → what to render. */
+function listen(v) {
+  const s = v.session;
+  const isCur = () => cur === v;
+  s.addEventListener("status", () => isCur() && renderStatus(v));
+  s.addEventListener("phase", () => isCur() && renderStatus(v));
+  s.addEventListener("start", () => {
+    if (!isCur()) return;
+    showJacobianUsed(v);
+    v.dirty.traj = true;
+    redrawTraj();
+  });
+  s.addEventListener("step", () => {
+    if (!isCur()) return;
+    v.dirty.traj = true;
+    redrawTraj();
+  });
+  s.addEventListener("episode", () => {
+    if (!isCur()) return;
+    v.dirty.cost = true;
+    v.dirty.traj = true;
+    renderStatus(v);
+    redrawCost();
+    redrawTraj();
+  });
+  s.addEventListener("diverged", () => {
+    if (!isCur()) return;
+    const d = s.diverged;
+    setText("[data-diverged-note]", `Episode ${d.index} diverged: ${d.reason}. It is drawn in red up to where the guard stopped it.`);
+    v.dirty.cost = true;
+    v.dirty.traj = true;
+    redrawCost();
+    redrawTraj();
+  });
+  s.addEventListener("end", () => isCur() && finish(v));
+  s.addEventListener("replay", (ev) => {
+    if (!isCur()) return;
+    v.dirty.traj = true;
+    if (ev.detail.type === "end") renderWatch(v);
+    redrawTraj();
+  });
 }
 
 const sessionScopes = () => [
@@ -144,7 +272,7 @@ function showStartError(text) {
   el.focus({ preventScroll: true });
 }
 
-/** Read the setup, POST the session, then stream it. */
+/** Read the setup, POST the session (the only request), then watch its one stream. */
 export async function startLearning() {
   clearErrors(...sessionScopes());
   errorLine().textContent = "";
@@ -157,14 +285,21 @@ export async function startLearning() {
     showLocalErrors(errors);
     return;
   }
+  reset();
+  const v = cur;
+  const s = v.session;
+  s.maxEpisodes = body.max_episodes ?? null;
+  s.pace = $("[data-pace]").value || DEFAULT_PACE;
   const btn = $("[data-start]");
   btn.disabled = true;
+  s.posting();
   let created;
   try {
     created = await api.createSession(body);
   } catch (err) {
     btn.disabled = false;
-    reset();
+    if (v !== cur) return;
+    s.rejected(String(err.message || err));
     rememberSession(null);
     if (err instanceof ApiError) {
       const rest = showApiErrors(err.fieldErrors, sessionScopes());
@@ -172,51 +307,35 @@ export async function startLearning() {
     } else {
       showStartError(String(err.message || err));
     }
+    renderStatus(v);
     return;
   }
-  reset();
-  const s = cur;
-  s.id = created.id;
+  if (v !== cur) return;
+  v.queuePosition = created.queue_position ?? null;
+  s.created(created);
   rememberSession(s.id);
-  s.maxEpisodes = body.max_episodes ?? null;
-  setText("[data-session-id]", short(s.id));
-  $("[data-session-id]").title = s.id;
-  setStatus(created.status || SessionStatus.QUEUED, created);
-  store.set("running", true);
-  const stop = $("[data-stop]");
-  stop.disabled = false;
+  connect(v, s.pace);
   // Start is disabled while the session runs: keep the keyboard focus on the page (on Stop).
-  stop.focus();
-  connect(s);
-  // The full request (every default filled in) tells us the exact scenario and baseline.
-  try {
-    const doc = await api.session(s.id);
-    if (s !== cur) return;
-    s.doc = s.doc || doc;
-    s.maxEpisodes = (doc.request && doc.request.max_episodes) ?? s.maxEpisodes;
-    if (!TERMINAL.has(doc.status) && $("[data-status]").textContent === SessionStatus.QUEUED) setStatus(doc.status, doc);
-    showJacobianUsed(doc);
-    watchQueue(s);
-    runBaseline(s, doc.request || body);
-  } catch {
-    runBaseline(s, body);
-  }
+  $("[data-stop]").focus();
+  watchQueue(v);
   $(".status-panel").scrollIntoView({ behavior: "smooth", block: "start" });
 }
 
 /** While the session waits for a worker, ask for its place in line every second. */
-function watchQueue(s) {
-  clearInterval(s.queuePoll);
-  if ($("[data-status]").textContent !== SessionStatus.QUEUED) return;
-  s.queuePoll = setInterval(async () => {
-    if (s !== cur || $("[data-status]").textContent !== SessionStatus.QUEUED) {
-      clearInterval(s.queuePoll);
+function watchQueue(v) {
+  clearInterval(v.queuePoll);
+  if (v.session.status !== SessionStatus.QUEUED) return;
+  v.queuePoll = setInterval(async () => {
+    const s = v.session;
+    if (v !== cur || s.status !== SessionStatus.QUEUED) {
+      clearInterval(v.queuePoll);
       return;
     }
     try {
       const doc = await api.session(s.id);
-      if (s === cur && $("[data-status]").textContent === SessionStatus.QUEUED && !TERMINAL.has(doc.status)) {
-        setStatus(doc.status, doc);
+      if (v === cur && s.status === SessionStatus.QUEUED && doc.status === SessionStatus.QUEUED) {
+        v.queuePosition = doc.queue_position ?? null;
+        renderStatus(v, doc);
       }
     } catch {
       /* the stream still tells us when it starts */
@@ -225,15 +344,16 @@ function watchQueue(s) {
 }
 
 /** The Ĵ the session learns with, with where it came from (the server's probe when none was typed). */
-function showJacobianUsed(doc) {
+function showJacobianUsed(v) {
+  const s = v.session;
   const host = $("[data-jhat-used]");
-  const plant = cur && cur.plant;
-  if (!plant || !Array.isArray(doc.jacobian)) {
+  const plant = v.plant;
+  if (!plant || !Array.isArray(s.jacobian)) {
     replace(host);
     return;
   }
-  const probed = (doc.request && doc.request.jacobian === "probe") || Boolean(doc.probe);
-  const err = doc.probe && doc.probe.relative_error;
+  const probed = (s.request && s.request.jacobian === "probe") || Boolean(s.probe);
+  const err = s.probe && s.probe.relative_error;
   const how = probed
     ? `probed by the server for this session${typeof err === "number" ? ` (relative error ${fmt(100 * err, 3)} %)` : ""}`
     : "as entered in step 3 (typed, pasted or from “Probe Jacobian”)";
@@ -241,154 +361,87 @@ function showJacobianUsed(doc) {
     host,
     h("div", { class: "jhat-used-block" },
       h("h3", {}, "Ĵ used"),
-      matrixTable(doc.jacobian, { rows: plant.outputs, cols: plant.inputs, className: "jhat-table" }),
+      matrixTable(s.jacobian, { rows: plant.outputs, cols: plant.inputs, className: "jhat-table" }),
       h("p", { class: "hint", dataset: { jhatUsedSource: "" } }, `Ĵ ${how}.`)),
   );
 }
 
-const short = (id) => (id && id.length > 12 ? `${id.slice(0, 8)}…` : id || "—");
-
-function connect(s) {
-  s.stream = openStream(s.id, {
+/** The session's one stream. A drop (1013: too slow; or a lost connection) reconnects. */
+function connect(v, pace) {
+  const s = v.session;
+  v.stream = openPacedStream(s.id, {
+    pace,
     onFrame: (f) => {
-      if (s !== cur) return;
-      if ($("[data-status]").textContent === SessionStatus.QUEUED) setStatus(SessionStatus.RUNNING);
-      addEpisode(s, { index: f.index, cost: f.cost, gains: f.gains });
-      const tr = normaliseTrace(f);
-      if (tr) {
-        s.traj = { label: `PID, episode ${f.index}`, ...tr };
-        s.dirty.traj = true;
-      }
-      redraw();
-    },
-    onEnd: (f) => {
-      if (s !== cur) return;
-      setStatus(f.status);
-      if (f.reason) setText("[data-reason]", f.reason);
-      finish(s);
+      if (v === cur) s.handle(f);
     },
     onClose: ({ ended, code }) => {
-      if (s !== cur || ended) return;
-      if (code === 1013 && (s.reconnects = (s.reconnects || 0) + 1) <= 5) {
-        // The server dropped us for reading too slowly; reconnecting replays the episodes so far.
-        setTimeout(() => s === cur && connect(s), 200);
+      if (v !== cur) return;
+      v.stream = null;
+      renderWatch(v);
+      if (ended || s.ended) return;
+      s.dropped();
+      if (code !== 4404 && code !== 4401 && code !== 4403 && (v.reconnects += 1) <= 5) {
+        setTimeout(() => {
+          if (v !== cur) return;
+          s.reconnecting();
+          v.dirty = { cost: true, traj: true };
+          connect(v, code === 1013 ? "instant" : s.pace);
+        }, 300 * v.reconnects);
         return;
       }
-      // The socket dropped before the end frame: fall back to polling the document.
-      s.poll = setInterval(async () => {
-        try {
-          const doc = await api.session(s.id);
-          if (s !== cur) return;
-          if (TERMINAL.has(doc.status)) {
-            clearInterval(s.poll);
-            finish(s, doc);
-          }
-        } catch {
-          /* keep trying */
-        }
-      }, 1000);
+      errorLine().textContent = `The connection to the session was lost (code ${code}); open it again from the history.`;
+      renderStatus(v);
     },
   });
+  renderWatch(v);
 }
 
-function addEpisode(s, e) {
-  const eps = s.episodes;
-  if (eps.length && e.index <= eps[eps.length - 1].index) {
-    const k = eps.findIndex((x) => x.index === e.index);
-    if (k >= 0) eps[k] = e;
-    else {
-      eps.push(e);
-      eps.sort((a, b) => a.index - b.index);
-    }
-  } else eps.push(e);
-  s.dirty.cost = true;
+/** Play one episode of an ended session again, from the server's store: nothing is recomputed. */
+function replay(v, index) {
+  const s = v.session;
+  if (!s.ended || !s.id) return;
+  if (v.replayStream) v.replayStream.close();
+  s.startReplay(index);
+  const pace = $("[data-pace]").value;
+  v.replayStream = openPacedStream(s.id, {
+    pace: pace === "lab" || pace === "instant" ? "5x" : pace,
+    episode: index,
+    onFrame: (f) => v === cur && s.handle(f),
+    onClose: () => {
+      if (v !== cur) return;
+      if (s.replaying) s.handle({ type: "end" });
+      v.replayStream = null;
+      renderWatch(v);
+    },
+  });
+  renderWatch(v);
 }
 
-async function runBaseline(s, req) {
-  const body = { plant: req.plant || s.spec, scenario: req.scenario };
-  if (req.baseline) body.controller = req.baseline;
-  try {
-    const sim = await api.simulate(body);
-    if (s !== cur) return;
-    const tr = normaliseTrace(sim);
-    const name = baselineName(sim.controller || req.baseline);
-    s.baseline = { label: sim.status === "diverged" ? `${name} (diverged)` : name, ...tr };
-    s.baselineName = name;
-    s.dirty.traj = true;
-    redraw();
-  } catch {
-    /* the baseline overlay is a help, not a requirement */
-  }
-}
-
-async function runBest(s, doc) {
-  if (!doc.gains) return;
-  const req = doc.request || {};
-  const body = { plant: req.plant || doc.plant || s.spec, controller: { type: "pid", ...doc.gains } };
-  if (req.scenario) body.scenario = req.scenario;
-  try {
-    const sim = await api.simulate(body);
-    if (s !== cur) return;
-    const tr = normaliseTrace(sim);
-    const at = doc.best_episode !== undefined && doc.best_episode !== null ? `, episode ${doc.best_episode}` : "";
-    s.traj = { label: `PID best${at}${sim.status === "diverged" ? " (diverged)" : ""}`, ...tr };
-    s.dirty.traj = true;
-    redraw();
-  } catch {
-    /* keep the last streamed episode */
-  }
-}
-
-async function finish(s, doc = null) {
-  if (s.finishing) return;
-  s.finishing = true;
-  if (s.stream) s.stream.close();
-  try {
-    if (!doc) {
-      doc = await api.session(s.id);
-      // The store may lag the end frame by a moment; ask again once.
-      if (!TERMINAL.has(doc.status)) {
-        await new Promise((r) => setTimeout(r, 300));
-        doc = await api.session(s.id);
-      }
-    }
-  } catch (err) {
-    errorLine().textContent = `The session ended but its result could not be read: ${err.message}`;
-    store.set("running", false);
-    $("[data-stop]").disabled = true;
-    return;
-  }
-  if (s !== cur) return;
-  s.doc = doc;
-  if (Array.isArray(doc.episodes) && doc.episodes.length) {
-    s.episodes = doc.episodes.map((e) => ({ index: e.index, cost: e.cost, gains: e.gains }));
-    s.dirty.cost = true;
-  }
-  showDocument(s, doc);
-  store.set("running", false);
+function finish(v) {
+  const s = v.session;
+  clearInterval(v.queuePoll);
+  if (v.stream) v.stream.close();
+  v.stream = null;
+  const doc = s.document();
+  store.set("session", doc);
+  renderStatus(v);
+  renderResults(v, doc);
+  showJacobianUsed(v);
   const stop = $("[data-stop]");
   const hadFocus = document.activeElement === stop || document.activeElement === document.body;
-  stop.disabled = true;
   // Stop is disabled now: focus goes back to Start, not to the top of the page.
   if (hadFocus) $("[data-start]").focus();
   if (doc.gains) {
-    store.set("lastGains", { key: plantKey(s.spec), gains: doc.gains, label: `${doc.status}, ${s.episodes.length} episodes` });
+    store.set("lastGains", { key: plantKey(v.spec), gains: doc.gains, label: `${doc.status}, ${s.episodes.length} episodes` });
   }
-  runBest(s, doc);
-  redraw();
+  v.dirty = { cost: true, traj: true };
+  redrawCost();
+  redrawTraj();
   finishedHook(doc);
 }
 
-function showDocument(s, doc) {
-  setStatus(doc.status, doc);
-  setText("[data-reason]", doc.reason || "—");
-  store.set("session", doc);
-  renderResults(s, doc);
-  showJacobianUsed(doc);
-}
-
-function renderResults(s, doc) {
-  const plant = s.plant;
+function renderResults(v, doc) {
+  const plant = v.plant;
   const exports = $("[data-exports]");
   exports.hidden = !TERMINAL.has(doc.status);
   $('[data-export="json"]').href = api.exportUrl(doc.id, "json");
@@ -410,100 +463,127 @@ function renderResults(s, doc) {
 
 /** Ask the server to stop the current session; the stream then ends with "stopped". */
 export async function stopLearning() {
-  const s = cur;
-  if (!s || !s.id) return;
+  const v = cur;
+  if (!v || !v.session.id) return;
   $("[data-stop]").disabled = true;
   try {
-    const doc = await api.stopSession(s.id);
-    if (s !== cur) return;
-    if (doc && TERMINAL.has(doc.status)) {
-      setStatus(doc.status);
-      if (!s.stream || !s.stream.open) finish(s, doc);
+    await api.stopSession(v.session.id);
+    // Stopped means "show me where it is": the rest of the stream at once, then the end.
+    if (v === cur && v.stream) {
+      v.session.paused = false;
+      v.stream.send({ skip: true });
     }
   } catch (err) {
     errorLine().textContent = err.message;
-    $("[data-stop]").disabled = !store.get("running");
+    if (v === cur) renderStatus(v);
   }
 }
 
-/** Show a saved session (already loaded plant) in the Lab; streams it if it is still running. */
+/**
+ * Show a saved session (its plant already loaded) in the Lab: its stream again, at once for an
+ * ended session (start: baseline; end: comparison and the best gains' run), at the chosen pace
+ * for a running one. Nothing is recomputed.
+ */
 export function openDocument(doc) {
   reset();
-  const s = cur;
-  s.id = doc.id;
+  const v = cur;
+  const s = v.session;
+  v.notMine = doc.mine === false;
   rememberSession(doc.id);
-  s.doc = doc;
-  s.maxEpisodes = doc.request && doc.request.max_episodes;
-  s.episodes = (doc.episodes || []).map((e) => ({ index: e.index, cost: e.cost, gains: e.gains }));
-  s.dirty.cost = true;
-  setText("[data-session-id]", short(doc.id));
-  $("[data-session-id]").title = doc.id;
-  runBaseline(s, doc.request || { plant: doc.plant });
-  if (TERMINAL.has(doc.status)) {
-    showDocument(s, doc);
-    if (doc.gains) {
-      store.set("lastGains", { key: plantKey(s.spec), gains: doc.gains, label: `${doc.status}, ${s.episodes.length} episodes` });
-    }
-    runBest(s, doc);
-  } else {
-    setStatus(doc.status, doc);
-    showJacobianUsed(doc);
-    store.set("running", true);
-    $("[data-stop]").disabled = doc.mine === false;
-    connect(s);
-    watchQueue(s);
-  }
-  redraw();
+  s.open(doc);
+  renderStatus(v);
+  connect(v, TERMINAL.has(doc.status) ? "instant" : $("[data-pace]").value || DEFAULT_PACE);
+  if (!TERMINAL.has(doc.status)) watchQueue(v);
 }
 
 /* ------------------------------------------------------------------ drawing */
 
-/** Redraw times (ms, last 500): lets tests check that plots update in batches, not per frame. */
+/**
+ * Redraw times (ms, last 500) of the cost and gains plots, and of the outputs and inputs: lets
+ * tests check that plots update in batches (at most 4 and 10 times a second), not per frame.
+ */
 export const drawTimes = [];
+export const trajDrawTimes = [];
 
-function draw() {
-  const s = cur;
-  if (!s || !s.plant) return;
-  drawTimes.push(performance.now());
-  if (drawTimes.length > 500) drawTimes.shift();
-  const els = plotEls();
-  const plant = s.plant;
-  const jobs = [];
-  if (s.dirty.cost) {
-    s.dirty.cost = false;
-    const eps = s.episodes;
-    jobs.push(() => show(els.cost, costFigure([{ name: "PID", x: eps.map((e) => e.index), y: eps.map((e) => e.cost), color: PID_COLOR }])));
-    jobs.push(() => show(els.gains, gainsFigure(eps, plant.inputs, plant.outputs)));
-    setText('[data-summary="cost"]', costSummary(eps));
-    setText('[data-summary="gains"]', gainsSummary(eps, plant.inputs, plant.outputs));
-    const n = eps.length;
-    setText("[data-episode-count]", n ? `${n}${s.maxEpisodes ? ` / ${s.maxEpisodes}` : ""}` : "—");
-    if (n) {
-      let best = eps[0];
-      for (const e of eps) if (e.cost < best.cost) best = e;
-      setText("[data-best-cost]", `${fmt(best.cost)} (ep. ${best.index})`);
-    }
+const trace = (tr) => normaliseTrace(tr) || { t: [], y: [], u: [] };
+
+/** The series of the outputs and inputs plots for what the session is showing now. */
+function trajectorySeries(v) {
+  const s = v.session;
+  const list = [];
+  const add = (name, tr, opts) => {
+    const n = trace(tr);
+    if (n.t.length) list.push({ name, ...n, ...opts });
+  };
+  const comparison = s.result && s.result.comparison;
+  if (s.replaying) {
+    add(`replay: episode ${s.replaying.index}`, s.replaying, { color: PID_COLOR });
+  } else if (s.ended && comparison && comparison.pid && comparison.pid.trajectory) {
+    const at = s.result.best_episode ? `, episode ${s.result.best_episode}` : "";
+    add(`PID best gains, fixed${at}`, comparison.pid.trajectory, { color: PID_COLOR });
+  } else if (s.current) {
+    if (s.previous) add(`episode ${s.previous.index}`, s.previous, { color: PREVIOUS_COLOR, width: 1 });
+    add(`episode ${s.current.episode}`, s.current, { color: PID_COLOR });
+  } else if (s.previous) {
+    add(`episode ${s.previous.index}`, s.previous, { color: PID_COLOR });
   }
-  if (s.dirty.traj) {
-    s.dirty.traj = false;
-    const ys = [];
-    const us = [];
-    if (s.traj) {
-      ys.push({ name: s.traj.label, t: s.traj.t, rows: s.traj.y, color: PID_COLOR });
-      us.push({ name: s.traj.label, t: s.traj.t, rows: s.traj.u, color: PID_COLOR, shape: "hv" });
+  if (s.diverged && !s.replaying) {
+    add(`episode ${s.diverged.index} (diverged)`, s.diverged, { color: DIVERGED_COLOR, width: 1.4 });
+  }
+  const base = s.baseline || (comparison && comparison.baseline && comparison.baseline.trajectory);
+  if (base) {
+    const name = baselineName(s.request && s.request.baseline);
+    add(base.blew_up ? `${name} (diverged)` : name, base, { color: BASE_COLOR, dash: "dash" });
+  }
+  return list;
+}
+
+function draw(what) {
+  const v = cur;
+  if (!v || !v.plant) return;
+  if (what === "cost" ? !v.dirty.cost : !v.dirty.traj) return;
+  const times = what === "cost" ? drawTimes : trajDrawTimes;
+  times.push(performance.now());
+  if (times.length > 500) times.shift();
+  const els = plotEls();
+  const plant = v.plant;
+  const s = v.session;
+  const jobs = [];
+  if (what === "cost") {
+    v.dirty.cost = false;
+    const eps = s.episodes.slice();
+    const series = [{ name: "PID", x: eps.map((e) => e.index), y: eps.map((e) => e.cost), color: PID_COLOR }];
+    if (s.diverged) {
+      const top = eps.length ? Math.max(...eps.map((e) => e.cost)) : 1;
+      const y = Number.isFinite(s.diverged.cost) && s.diverged.cost > 0 ? s.diverged.cost : top * 10;
+      series.push({
+        name: `diverged (episode ${s.diverged.index})`, x: [s.diverged.index], y: [y], color: DIVERGED_COLOR,
+        mode: "markers", symbol: "x", markerSize: 11, hovertext: s.diverged.reason,
+      });
     }
-    if (s.baseline) {
-      ys.push({ name: s.baseline.label, t: s.baseline.t, rows: s.baseline.y, color: BASE_COLOR, dash: "dash" });
-      us.push({ name: s.baseline.label, t: s.baseline.t, rows: s.baseline.u, color: BASE_COLOR, dash: "dash", shape: "hv" });
+    jobs.push(() => show(els.cost, costFigure(series)));
+    jobs.push(() => show(els.gains, gainsFigure(eps, plant.inputs, plant.outputs)));
+    setText('[data-summary="cost"]', costSummary(eps) + (s.diverged ? ` Episode ${s.diverged.index} diverged (marked ✕): ${s.diverged.reason}.` : ""));
+    setText('[data-summary="gains"]', gainsSummary(eps, plant.inputs, plant.outputs));
+  } else {
+    v.dirty.traj = false;
+    const list = trajectorySeries(v);
+    const ys = list.map((x) => ({ name: x.name, t: x.t, rows: x.y, color: x.color, dash: x.dash, width: x.width }));
+    const us = list.map((x) => ({ name: x.name, t: x.t, rows: x.u, color: x.color, dash: x.dash, width: x.width, shape: "hv" }));
+    const shapes = [];
+    if (s.diverged && s.diverged.t && s.diverged.t.length && !s.replaying) {
+      const tc = s.diverged.t[s.diverged.t.length - 1];
+      shapes.push({ type: "line", xref: "x", yref: "paper", x0: tc, x1: tc, y0: 0, y1: 1, line: { color: DIVERGED_COLOR, width: 1, dash: "dot" } });
     }
-    jobs.push(() => show(els.outputs, channelsFigure(plant.outputs, ys, { empty: "Outputs of the current episode appear here" })));
-    jobs.push(() => show(els.inputs, channelsFigure(plant.inputs, us, { empty: "Inputs of the current episode appear here" })));
+    jobs.push(() => show(els.outputs, channelsFigure(plant.outputs, ys, { empty: "Outputs of the current episode appear here", shapes })));
+    jobs.push(() => show(els.inputs, channelsFigure(plant.inputs, us, { empty: "Inputs of the current episode appear here", shapes })));
     setText('[data-summary="outputs"]', channelsSummary(plant.outputs, ys));
     setText('[data-summary="inputs"]', channelsSummary(plant.inputs, us));
+    renderWatch(v);
   }
   // One plot per animation frame: no single long task, the page stays responsive while streaming.
   const next = () => {
-    if (s !== cur) return;
+    if (v !== cur) return;
     const job = jobs.shift();
     if (!job) return;
     job();
@@ -513,4 +593,4 @@ function draw() {
 }
 
 /** For tests: is a stream open right now? */
-export const streamOpen = () => Boolean(cur && cur.stream && cur.stream.open);
+export const streamOpen = () => Boolean(cur && ((cur.stream && cur.stream.open) || (cur.replayStream && cur.replayStream.open)));

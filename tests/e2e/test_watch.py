@@ -1,0 +1,121 @@
+"""Watching a session learn in a real Chromium: steps drawn as they arrive, pace, pause, skip,
+one POST and one WebSocket per session, the diverging episode drawn, an episode replayed."""
+
+from __future__ import annotations
+
+import json
+import re
+from typing import Any
+from urllib.parse import parse_qs, urlsplit
+
+import pytest
+from playwright.sync_api import Page, expect
+
+from .conftest import Recorder
+
+pytestmark = pytest.mark.e2e
+
+ENDED = re.compile(r"^(converged|max_episodes)$")
+
+
+def _frames(rec: Recorder) -> list[dict[str, Any]]:
+    return [json.loads(f) for f in rec.ws_frames]
+
+
+def _streams(rec: Recorder) -> list[str]:
+    return [u for u in rec.request_urls if u.startswith("ws") and "/stream" in u]
+
+
+def _trace_names(page: Page, plot: str) -> list[str]:
+    return page.evaluate(
+        f"() => (document.querySelector('[data-plot={plot}]').data || []).map(t => t.name)")
+
+
+def test_default_pace_shows_steps_then_episodes_one_post_one_socket(
+        lab: tuple[Page, Recorder]) -> None:
+    page, rec = lab
+    before = len(rec.request_urls)
+    expect(page.get_by_label("Pace")).to_have_value("lab")
+    page.get_by_role("button", name="Start learning").click()
+    status = page.get_by_role("status")
+    expect(status).to_have_text("running", timeout=15_000)
+    # the first episode is drawn step by step: the outputs plot's current episode grows
+    lengths: list[int] = []
+    for _ in range(40):
+        n = page.evaluate(
+            "() => { const d = document.querySelector('[data-plot=outputs]').data || [];"
+            " const t = d.find(x => /^episode 1$/.test(x.name)); return t ? t.x.length : 0 }")
+        lengths.append(n)
+        if len({x for x in lengths if 0 < x < 300}) >= 3:
+            break
+        page.wait_for_timeout(100)
+    partial = sorted({x for x in lengths if 0 < x < 300})
+    assert len(partial) >= 2, lengths  # seen part-drawn, more than once, growing
+    # pause: the page says so and the button offers Resume
+    pause = page.get_by_role("button", name="Pause")
+    pause.click()
+    expect(page.get_by_role("button", name="Resume")).to_have_attribute("aria-pressed", "true")
+    page.get_by_role("button", name="Resume").click()
+    # skip to the end: everything arrives at once, the comparison is shown
+    page.get_by_role("button", name="Skip to end").click()
+    expect(status).to_have_text(ENDED, timeout=30_000)
+    expect(page.locator("[data-comparison] table")).to_be_visible()
+    names = _trace_names(page, "outputs")
+    assert any(n.startswith("PID best gains, fixed") for n in names), names
+    assert "LQR" in names
+    # one POST, one WebSocket, no simulations and no GET of the session document
+    urls = rec.request_urls[before:]
+    paths = [urlsplit(u).path for u in urls]
+    assert paths.count("/api/sessions") == 1
+    assert not any(p.startswith("/api/simulations") for p in paths), paths
+    sid = next(f["id"] for f in _frames(rec) if f.get("type") == "start")
+    assert f"/api/sessions/{sid}" not in paths
+    streams = _streams(rec)
+    assert len(streams) == 1 and parse_qs(urlsplit(streams[0]).query)["pace"] == ["lab"]
+    kinds = {f["type"] for f in _frames(rec)}
+    assert {"start", "step", "episode", "end"} <= kinds
+    assert rec.console_errors == [] and rec.page_errors == []
+
+
+def test_diverging_episode_is_drawn_and_marked(lab: tuple[Page, Recorder]) -> None:
+    page, rec = lab
+    page.get_by_label("Pace").select_option("instant")
+    page.get_by_label("Amplitude bow foil").fill("10")
+    page.get_by_label("Amplitude stern foil").fill("10")
+    page.get_by_role("button", name="Use eq. 33").click()
+    page.get_by_role("button", name="Start learning").click()
+    expect(page.get_by_role("status")).to_have_text("diverged", timeout=30_000)
+    note = page.locator("[data-diverged-note]")
+    expect(note).to_contain_text("diverged")
+    expect(note).to_contain_text("at t = ")
+    div = next(f for f in _frames(rec) if f.get("type") == "diverged")
+    page.wait_for_function(
+        "(name) => (document.querySelector('[data-plot=cost]').data || []).some(t => t.name === name)",
+        arg=f"diverged (episode {div['index']})")
+    outputs = page.evaluate(
+        "() => document.querySelector('[data-plot=outputs]').data"
+        ".map(t => [t.name, t.x.length, t.x[t.x.length - 1]])")
+    drawn = [o for o in outputs if o[0] == f"episode {div['index']} (diverged)"]
+    assert drawn and drawn[0][1] == len(div["t"]) and drawn[0][2] == div["t"][-1]
+    expect(page.locator('[data-summary="cost"]')).to_contain_text("diverged")
+    assert rec.page_errors == []
+
+
+def test_replay_an_episode_of_a_finished_session(lab: tuple[Page, Recorder]) -> None:
+    page, rec = lab
+    page.get_by_label("Pace").select_option("instant")
+    page.get_by_label("Max episodes").fill("5")
+    page.get_by_role("button", name="Start learning").click()
+    expect(page.get_by_role("status")).to_have_text(ENDED, timeout=30_000)
+    slider = page.get_by_label("Replay episode")
+    expect(slider).to_be_visible()
+    slider.fill("3")
+    page.get_by_role("button", name="Play").click()
+    page.wait_for_function(
+        "() => (document.querySelector('[data-plot=outputs]').data || [])"
+        ".some(t => t.name === 'replay: episode 3')")
+    streams = _streams(rec)
+    assert len(streams) == 2 and parse_qs(urlsplit(streams[1]).query)["episode"] == ["3"]
+    paths = [urlsplit(u).path for u in rec.request_urls]
+    assert not any(p.startswith("/api/simulations") for p in paths)
+    assert rec.page_errors == []
