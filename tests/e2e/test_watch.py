@@ -60,9 +60,11 @@ def test_default_pace_shows_steps_then_episodes_one_post_one_socket(
     page.get_by_role("button", name="Skip to end").click()
     expect(status).to_have_text(ENDED, timeout=30_000)
     expect(page.locator("[data-comparison] table")).to_be_visible()
-    names = _trace_names(page, "outputs")
-    assert any(n.startswith("PID best gains, fixed") for n in names), names
-    assert "LQR" in names
+    # after the end (redraws are batched): the best gains' fixed run against the baseline
+    page.wait_for_function(
+        "() => (document.querySelector('[data-plot=outputs]').data || [])"
+        ".some(t => t.name.startsWith('PID best gains, fixed'))")
+    assert "LQR" in _trace_names(page, "outputs")
     # one POST, one WebSocket, no simulations and no GET of the session document
     urls = rec.request_urls[before:]
     paths = [urlsplit(u).path for u in urls]

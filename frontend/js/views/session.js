@@ -575,7 +575,15 @@ function draw(what) {
       const tc = s.diverged.t[s.diverged.t.length - 1];
       shapes.push({ type: "line", xref: "x", yref: "paper", x0: tc, x1: tc, y0: 0, y1: 1, line: { color: DIVERGED_COLOR, width: 1, dash: "dot" } });
     }
-    jobs.push(() => show(els.outputs, channelsFigure(plant.outputs, ys, { empty: "Outputs of the current episode appear here", shapes })));
+    const firstStep = s.current && !v.stepDrawn;
+    jobs.push(() => {
+      show(els.outputs, channelsFigure(plant.outputs, ys, { empty: "Outputs of the current episode appear here", shapes }));
+      // For the browser benchmark: when the first step of this session was on screen.
+      if (firstStep) {
+        v.stepDrawn = true;
+        performance.mark("pidlab:first-step");
+      }
+    });
     jobs.push(() => show(els.inputs, channelsFigure(plant.inputs, us, { empty: "Inputs of the current episode appear here", shapes })));
     setText('[data-summary="outputs"]', channelsSummary(plant.outputs, ys));
     setText('[data-summary="inputs"]', channelsSummary(plant.inputs, us));
