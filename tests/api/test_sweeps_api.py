@@ -67,6 +67,28 @@ def test_non_finite_axis_value_is_422(live: LiveServer) -> None:
     assert r.json()["detail"][0]["loc"][:3] == ["body", "axes", 0]
 
 
+def assert_parquet_is_the_csv(client: Any, path: str, csv_text: str) -> None:
+    """The Parquet export (pyarrow reads it back) holds the CSV's columns and values."""
+    pq = pytest.importorskip("pyarrow.parquet")
+    r = client.get(path, params={"format": "parquet"})
+    assert r.status_code == 200, r.text
+    assert r.headers["content-type"].startswith("application/vnd.apache.parquet")
+    table = pq.read_table(io.BytesIO(r.content)).to_pylist()
+    rows = list(csv.DictReader(io.StringIO(csv_text)))
+    assert len(table) == len(rows) and list(table[0]) == list(rows[0])
+    for got, want in zip(table, rows, strict=True):
+        for col, text in want.items():
+            value = got[col]
+            if text == "":
+                assert value is None, col
+            elif isinstance(value, bool):
+                assert str(value) == text, col
+            elif isinstance(value, float):
+                assert value == float(text), col  # repr in the CSV: the same double
+            else:
+                assert str(value) == text, col
+
+
 def test_sweep_runs_streams_exports_and_matches_sessions(live: LiveServer) -> None:
     c = live.client()
     spec = {"base": base(), "axes": [{"path": "eta", "values": [0.5, 2.0]},
@@ -101,8 +123,7 @@ def test_sweep_runs_streams_exports_and_matches_sessions(live: LiveServer) -> No
     assert len(table) == 6
     assert float(table[4]["best_cost"]) == out["best_cost"]
     assert float(table[4]["eta"]) == 2.0 and table[4]["iae[heave]"]
-    parquet = c.get(f"/api/sweeps/{sweep_id}/export", params={"format": "parquet"})
-    assert parquet.status_code in (200, 409)
+    assert_parquet_is_the_csv(c, f"/api/sweeps/{sweep_id}/export", text.text)
     other = live.client()
     assert other.delete(f"/api/sweeps/{sweep_id}").status_code == 403
     assert c.delete(f"/api/sweeps/{sweep_id}").status_code == 204
@@ -133,6 +154,53 @@ def test_robustness_job(live: LiveServer) -> None:
     assert doc["status"] == "finished" and len(doc["rows"]) == 4
     assert all(row["iae"] == nominal["metrics"]["iae"] for row in doc["rows"])
     assert doc["summary"][0]["fraction_stable"] == 1.0
-    bad = c.post("/api/robustness", json={**body, "uncertainty": {"delay": 1.0}})
-    assert bad.status_code == 422
-    assert bad.json()["detail"][0]["loc"] == ["body", "uncertainty", "delay"]
+    assert all(row["disk_margin_input"] == doc["rows"][0]["disk_margin_input"] > 0
+               for row in doc["rows"])
+    text = c.get(f"/api/robustness/{r.json()['id']}/export").text
+    assert_parquet_is_the_csv(c, f"/api/robustness/{r.json()['id']}/export", text)
+
+
+@pytest.mark.parametrize(("body", "loc"), [
+    ({"uncertainty": {"delay": 1.5}}, ["body", "uncertainty", "delay"]),
+    ({"uncertainty": {"delay": -1}}, ["body", "uncertainty", "delay"]),
+    ({"uncertainty": {"A": -0.1}}, ["body", "uncertainty", "A"]),
+    ({"uncertainty": {"A": "big"}}, ["body", "uncertainty", "A"]),
+    ({"uncertainty": {"C": 0.1}}, ["body", "uncertainty", "C"]),
+    ({"uncertainty": {"params": {"k1": 0.1}}}, ["body", "uncertainty", "params", "k1"]),
+    ({"plant": "quadruple-tank", "uncertainty": {"params": {"k9": 0.1}}},
+     ["body", "uncertainty", "params", "k9"]),
+    ({"plant": "quadruple-tank", "uncertainty": {"params": {"k1": -1}}},
+     ["body", "uncertainty", "params", "k1"]),
+    ({"plant": "quadruple-tank", "uncertainty": {"B": 0.1}}, ["body", "uncertainty", "B"]),
+    ({"plant": "quadruple-tank", "uncertainty": {"delay": 1}}, ["body", "uncertainty", "delay"]),
+    ({"samples": 0}, ["body", "samples"]),
+])
+def test_bad_uncertainty_is_422_naming_the_field(live: LiveServer, body: dict[str, Any],
+                                                 loc: list[Any]) -> None:
+    spec = {"plant": "catamaran", "controllers": [{"name": "P", "type": "pid",
+                                                   "Kp": [[1.0, 0.0], [0.0, 1.0]]}], **body}
+    r = live.client().post("/api/robustness", json=spec)
+    assert r.status_code == 422, r.text
+    assert r.json()["detail"][0]["loc"] == loc
+
+
+def test_robustness_with_delay_and_parameters(live: LiveServer) -> None:
+    c = live.client()
+    delayed = c.post("/api/robustness", json={
+        "plant": "catamaran", "controllers": [{"name": "LQR", "type": "lqr"}],
+        "uncertainty": {"delay": 1}, "samples": 6, "seed": 2})
+    tank = c.post("/api/robustness", json={
+        "plant": "quadruple-tank", "samples": 3, "seed": 1,
+        "controllers": [{"name": "PI", "type": "pid", "Kp": [[3.0, 0.0], [0.0, 2.7]],
+                         "Ki": [[0.1, 0.0], [0.0, 0.09]]}],
+        "uncertainty": {"params": {"k1": 0.05, "gamma1": 0.02}}})
+    assert delayed.status_code == tank.status_code == 202, (delayed.text, tank.text)
+    doc = wait_done(c, f"/api/robustness/{delayed.json()['id']}")
+    assert doc["request"]["uncertainty"] == {"A": 0.0, "B": 0.0, "delay": 1}
+    assert {row["delay"] for row in doc["rows"]} <= {0, 1}
+    assert "delay" in c.get(f"/api/robustness/{delayed.json()['id']}/export").text.splitlines()[0]
+    doc = wait_done(c, f"/api/robustness/{tank.json()['id']}")
+    assert doc["status"] == "finished" and len(doc["rows"]) == 3
+    assert all(set(row["params"]) == {"k1", "gamma1"} for row in doc["rows"])
+    header = c.get(f"/api/robustness/{tank.json()['id']}/export").text.splitlines()[0]
+    assert header.endswith("params[gamma1],params[k1]")

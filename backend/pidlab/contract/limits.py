@@ -38,3 +38,21 @@ MAX_ID = 64
 MAX_PARAMS = 20
 #: Longest text value of a plant parameter.
 MAX_TEXT = 1000
+
+# -- grid jobs (sweeps and robustness studies, issue 11) ------------------------------
+#: Grid points of one sweep (the product of its axes' lengths).
+MAX_SWEEP_POINTS = 10_000
+#: Axes of one sweep.
+MAX_SWEEP_AXES = 8
+#: Monte Carlo samples of one robustness study.
+MAX_ROBUSTNESS_SAMPLES = 10_000
+#: Samples × controllers × scenarios of one robustness study.
+MAX_ROBUSTNESS_RUNS = 40_000
+#: Controllers compared in one robustness study.
+MAX_ROBUSTNESS_CONTROLLERS = 10
+#: Scenarios of one robustness study.
+MAX_ROBUSTNESS_SCENARIOS = 10
+#: Largest relative σ of an uncertain quantity (A, B, a named plant parameter).
+MAX_SIGMA = 10.0
+#: Largest ± delay uncertainty, in samples (each extra sample is p states of the model).
+MAX_DELAY_UNCERTAINTY = 20

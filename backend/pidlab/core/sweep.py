@@ -23,13 +23,14 @@ from typing import Any
 
 import numpy as np
 
+from pidlab.contract.limits import MAX_SWEEP_AXES, MAX_SWEEP_POINTS
 from pidlab.core import jobs
 from pidlab.core.errors import ParameterError, PidlabError
 
-#: The most grid points one sweep may have.
-MAX_POINTS = 10_000
+#: The most grid points one sweep may have (``contract.limits``).
+MAX_POINTS = MAX_SWEEP_POINTS
 #: The most axes one sweep may have.
-MAX_AXES = 8
+MAX_AXES = MAX_SWEEP_AXES
 #: Per-axis values are each checked by preparing a session; past this many only the extremes are.
 CHECK_EACH_VALUE = 64
 

@@ -79,9 +79,10 @@ def sweep_work(plan: sweep.SweepPlan) -> Work:
 
 def robustness_work(study: robustness.RobustnessPlan) -> Work:
     request = study.request
-    per_sample = len(study.controllers) * len(study.scenarios)
-    # one sample is ~1 ms per controller and scenario: aim at ~0.2 s per task
-    max_batch = max(1, 200 // per_sample)
+    # one sample costs ~15 ms per controller (its disk margins) plus ~5 ms per controller and
+    # scenario (the simulation): aim at ~0.4 s per task
+    per_sample_ms = len(study.controllers) * (15 + 5 * len(study.scenarios))
+    max_batch = max(1, 400 // per_sample_ms)
 
     def task(indices: list[int]) -> tuple[Callable[..., list[dict[str, Any]]], tuple[Any, ...]]:
         return robustness.run_samples, (request, indices)

@@ -18,7 +18,7 @@ from dataclasses import dataclass
 from typing import Annotated, Any, Literal
 
 from fastapi import APIRouter, FastAPI, Path, Query, WebSocket
-from pydantic import BaseModel, ConfigDict, Field
+from pydantic import BaseModel
 from starlette.concurrency import run_in_threadpool
 from starlette.requests import Request
 from starlette.responses import Response
@@ -35,6 +35,7 @@ from pidlab.api.routes.stream import (
     CLOSE_UNAUTHORIZED,
     origin_allowed,
 )
+from pidlab.contract.grid import RobustnessRequest, SweepRequest
 from pidlab.core import robustness, sweep
 from pidlab.encoding import dumps
 from pidlab.service.cluster import Cluster
@@ -53,40 +54,6 @@ class GridProblem(BaseModel):
     """A refusal that is not about one field."""
 
     detail: str
-
-
-class SweepRequest(BaseModel):
-    """``POST /api/sweeps``: a session body and the axes to vary in it."""
-
-    # No schema example on purpose: a fuzzer sending a valid example would start real jobs.
-    # E.g. {"base": {"plant": "catamaran"}, "axes": [{"path": "eta", "logspace": [0.1, 3, 10]},
-    #       {"path": "weights.W_P.1", "logspace": [100, 50000, 10]}]}
-    model_config = ConfigDict(extra="forbid", allow_inf_nan=False)
-
-    kind: Literal["sweep"] | None = None
-    base: dict[str, Any] = Field(description="a POST /api/sessions body")
-    axes: list[dict[str, Any]] = Field(
-        max_length=sweep.MAX_AXES,
-        description='each {"path": "eta" | "weights.W_P.1" | ..., and one of "values": [...], '
-                    '"logspace": [lo, hi, n], "linspace": [lo, hi, n]}')
-    seed: Annotated[int, Field(strict=True, ge=0)] | None = None
-
-
-class RobustnessRequest(BaseModel):
-    """``POST /api/robustness``: fixed controllers on perturbed copies of a linear plant."""
-
-    # E.g. {"plant": "catamaran", "controllers": [{"name": "LQR", "type": "lqr"}],
-    #       "uncertainty": {"A": 0.1, "B": 0.1}, "samples": 200, "seed": 0}
-    model_config = ConfigDict(extra="forbid", allow_inf_nan=False)
-
-    kind: Literal["robustness"] | None = None
-    plant: str | dict[str, Any]
-    controllers: list[dict[str, Any]] = Field(max_length=robustness.MAX_CONTROLLERS)
-    uncertainty: dict[str, float] | None = None
-    scenarios: list[dict[str, Any] | None] | None = Field(default=None,
-                                                          max_length=robustness.MAX_SCENARIOS)
-    samples: Annotated[int, Field(strict=True, ge=1, le=robustness.MAX_SAMPLES)] = 100
-    seed: Annotated[int, Field(strict=True, ge=0)] | None = None
 
 
 class JobCreated(BaseModel):
@@ -174,13 +141,22 @@ def table(job: GridJob) -> tuple[list[str], list[list[Any]]]:
         return sweep.columns(plan), [sweep.flat_row(plan, r) for r in rows]
     outputs, inputs = doc["outputs"], doc["inputs"]
     cols = ["controller", "scenario", "sample", "status", "stable", "spectral_radius",
+            "disk_margin_input", "disk_margin_output",
             *(f"iae[{o}]" for o in outputs), *(f"max_abs_u[{u}]" for u in inputs)]
+    request = doc["request"]["uncertainty"]
+    if request.get("delay"):
+        cols.append("delay")
+    names = sorted(request.get("params") or {})
+    cols += [f"params[{n}]" for n in names]
     flat = []
     for r in rows:
         iae = r["iae"] or [None] * len(outputs)
         mau = r["max_abs_u"] or [None] * len(inputs)
+        drawn = r.get("params") or {}
         flat.append([r["controller"], r["scenario"], r["sample"], r["status"], r["stable"],
-                     r["spectral_radius"], *iae, *mau])
+                     r["spectral_radius"], r.get("disk_margin_input"), r.get("disk_margin_output"),
+                     *iae, *mau, *([r.get("delay")] if request.get("delay") else []),
+                     *(drawn.get(n) for n in names)])
     return cols, flat
 
 

@@ -167,6 +167,17 @@ class Plant(ABC):
             "parameters": [dict(p) for p in self.parameters],
         }
 
+    def uncertain_parameters(self) -> dict[str, float]:
+        """Physical parameters a robustness study may perturb (name → nominal value); none here.
+
+        A plant that publishes some also implements :meth:`with_parameters`.
+        """
+        return {}
+
+    def with_parameters(self, values: dict[str, float]) -> Plant:
+        """A copy of this plant with some of :meth:`uncertain_parameters` changed."""
+        raise NotImplementedError(f"{type(self).__name__} publishes no uncertain parameters")
+
     def input_limits(self) -> dict[str, list[float]] | None:
         """The actuator range ``{"min": [...], "max": [...]}``, or None when unlimited."""
         km = self.kernel_model()

@@ -2,7 +2,8 @@
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+import copy
+from dataclasses import dataclass, replace
 from typing import Any
 
 import numpy as np
@@ -123,6 +124,31 @@ class QuadrupleTank(Plant):
             ]
         )
         return LinearModel(a, b, np.eye(2, 4), np.zeros((2, 2)))
+
+    def uncertain_parameters(self) -> dict[str, float]:
+        """The pump gains k1, k2 [cm³/(V·s)] and valve splits γ1, γ2 of the operating point."""
+        (k1, k2), (g1, g2) = self.op.k, self.op.gamma
+        return {"k1": k1, "k2": k2, "gamma1": g1, "gamma2": g2}
+
+    def with_parameters(self, values: dict[str, float]) -> QuadrupleTank:
+        """This tank with other pump gains or valve splits (a gain > 0, a split in (0, 1))."""
+        now = self.uncertain_parameters()
+        unknown = set(values) - set(now)
+        if unknown:
+            raise ParameterError(f"unknown tank parameter {sorted(unknown)[0]!r}", ("params",))
+        new = {**now, **{k: float(v) for k, v in values.items()}}
+        for name in ("k1", "k2"):
+            if not new[name] > 0:
+                raise ParameterError(f"{name} = {new[name]:.4g}: a pump gain must be positive",
+                                     ("params", name))
+        for name in ("gamma1", "gamma2"):
+            if not 0 < new[name] < 1:
+                raise ParameterError(f"{name} = {new[name]:.4g}: a valve split must be between "
+                                     "0 and 1", ("params", name))
+        other = copy.copy(self)
+        other.op = replace(self.op, k=(new["k1"], new["k2"]), gamma=(new["gamma1"], new["gamma2"]))
+        other.h_op = other.steady_state(other.v_op)
+        return other
 
     def probe_initial_state(self, u0: np.ndarray) -> np.ndarray:
         """A tank probe starts settled at ``u0`` (waiting minutes for the levels is pointless)."""

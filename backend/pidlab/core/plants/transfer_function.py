@@ -128,6 +128,7 @@ class TransferFunctionPlant(Plant):
         self._discrete = (phi, gamma)
         self._h = h
         self.delay_samples = d
+        self.spec = spec  # what it was built from (a robustness study shifts its delays)
         self.name = spec.name or f"Custom transfer function ({q}×{p}, {n} states)"
         self.inputs = _signals(spec.input_names, p, "u", "input_names")
         self.outputs = _signals(spec.output_names, q, "y", "output_names")
