@@ -112,7 +112,55 @@ export const api = {
     if (what) qs.set("what", what);
     return `${BASE}/sessions/${encodeURIComponent(id)}/export?${qs}`;
   },
+
+  /** Grid jobs: `kind` is "sweeps" or "robustness" (the path segment). */
+  createGrid: (kind, body) => request("POST", `/${kind}`, { body }),
+  grid: (kind, id) => request("GET", `/${kind}/${encodeURIComponent(id)}`),
+  stopGrid: (kind, id) => request("POST", `/${kind}/${encodeURIComponent(id)}/stop`),
+  gridExportUrl: (kind, id, format) => `${BASE}/${kind}/${encodeURIComponent(id)}/export?format=${format}`,
 };
+
+/**
+ * Open the stream of a grid job ("sweeps" or "robustness"): `onPoint(row)` per finished point
+ * (or sample row), `onEnd(frame)` once, `onClose({code, ended})`. Returns `{close()}`.
+ */
+export function openGridStream(kind, id, { onPoint, onEnd, onClose }) {
+  const proto = location.protocol === "https:" ? "wss:" : "ws:";
+  const ws = new WebSocket(`${proto}//${location.host}${BASE}/${kind}/${encodeURIComponent(id)}/stream`);
+  let closed = false;
+  let ended = false;
+  ws.addEventListener("message", (ev) => {
+    if (closed) return;
+    let frame;
+    try {
+      frame = JSON.parse(ev.data);
+    } catch {
+      return;
+    }
+    if (frame.type === "point") onPoint && onPoint(frame);
+    else if (frame.type === "end") {
+      ended = true;
+      onEnd && onEnd(frame);
+    }
+  });
+  ws.addEventListener("close", (ev) => {
+    if (closed) return;
+    closed = true;
+    onClose && onClose({ code: ev.code, ended });
+  });
+  ws.addEventListener("error", () => {});
+  return {
+    close() {
+      if (closed) return;
+      closed = true;
+      try {
+        ws.close(1000);
+      } catch {
+        /* already closing */
+      }
+    },
+  };
+}
 
 /**
  * Open the episode stream of a session.

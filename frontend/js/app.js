@@ -15,6 +15,7 @@ import {
 } from "./views/session.js";
 import { initHistory, refreshHistory } from "./views/history.js";
 import { initInstructor, showInstructor } from "./views/instructor.js";
+import { initSweeps, sweepState } from "./views/sweeps.js";
 
 /* ------------------------------------------------------------------ theme */
 
@@ -165,6 +166,7 @@ async function main() {
   initProbe();
   initLearning({ onStart: startLearning, onStop: stopLearning });
   initSession({ onFinished: () => {} });
+  initSweeps();
   initHistory({ open: openSession });
   initInstructor({ open: openSession });
   performance.mark("pidlab:access");
@@ -185,4 +187,4 @@ async function main() {
 main();
 
 // For debugging in the console and for browser tests (no behaviour depends on it).
-window.pidlab = { store, livePlots, drawTimes, trajDrawTimes, streamOpen };
+window.pidlab = { store, livePlots, drawTimes, trajDrawTimes, streamOpen, sweepState };

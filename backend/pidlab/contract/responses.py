@@ -60,6 +60,9 @@ class PlantSummary(_Response):
     dt: float
     linear: bool
     parameters: list[Parameter]
+    uncertain_parameters: dict[str, float] = Field(
+        default_factory=dict, description="physical parameters a robustness study may perturb "
+        "(uncertainty.params), with their nominal values")
 
 
 class LinearModel(_Response):

@@ -165,6 +165,7 @@ class Plant(ABC):
             "linear": self.linear,
             "input_limits": self.input_limits(),
             "parameters": [dict(p) for p in self.parameters],
+            "uncertain_parameters": self.uncertain_parameters(),
         }
 
     def uncertain_parameters(self) -> dict[str, float]:
