@@ -204,3 +204,51 @@ def test_robustness_with_delay_and_parameters(live: LiveServer) -> None:
     assert all(set(row["params"]) == {"k1", "gamma1"} for row in doc["rows"])
     header = c.get(f"/api/robustness/{tank.json()['id']}/export").text.splitlines()[0]
     assert header.endswith("params[gamma1],params[k1]")
+
+
+def test_finished_jobs_outlive_a_restart(tmp_path: Path, dask_cluster: DaskProcesses,
+                                         monkeypatch: pytest.MonkeyPatch) -> None:
+    """A finished sweep and study are in the SQLite store: after a restart on the same data
+    directory GET, export and the stream give the same, and the owner can delete them."""
+    from pidlab.service.settings import Settings
+
+    from .support import ThreadServer
+
+    monkeypatch.setenv("PIDLAB_DASK_SCHEDULER", dask_cluster.address)
+    settings = Settings(data_dir=tmp_path / "data", rate=1e6)
+    first = ThreadServer(settings)
+    live = first.start()
+    c = live.client()
+    r = c.post("/api/sweeps", json={"base": base(4), "axes": [{"path": "eta", "values": [0.5, 2.0]}]})
+    s = c.post("/api/robustness", json={"plant": "catamaran", "samples": 2,
+                                        "controllers": [{"name": "LQR", "type": "lqr"}]})
+    assert r.status_code == s.status_code == 202
+    sweep_id, study_id = r.json()["id"], s.json()["id"]
+    before = {p: wait_done(c, p) for p in (f"/api/sweeps/{sweep_id}", f"/api/robustness/{study_id}")}
+    csv_before = c.get(f"/api/sweeps/{sweep_id}/export").text
+    cookies = dict(c.cookies)
+    live.close_clients()
+    first.stop()
+
+    second = ThreadServer(settings)
+    live = second.start()
+    try:
+        c = live.client()
+        c.cookies.update(cookies)  # the same person (identities are signed with the stored key)
+        for path, doc in before.items():
+            again = c.get(path)
+            assert again.status_code == 200
+            assert again.json() == doc
+        assert c.get(f"/api/sweeps/{sweep_id}/export").text == csv_before
+        with connect(f"{live.ws}/api/sweeps/{sweep_id}/stream") as ws:
+            frames = [json.loads(ws.recv(timeout=30)) for _ in range(3)]
+        assert [f["type"] for f in frames] == ["point", "point", "end"]
+        assert [{k: v for k, v in f.items() if k != "type"} for f in frames[:2]] == \
+            before[f"/api/sweeps/{sweep_id}"]["rows"]
+        assert live.client().delete(f"/api/sweeps/{sweep_id}").status_code == 403  # not theirs
+        assert c.delete(f"/api/sweeps/{sweep_id}").status_code == 204
+        assert c.get(f"/api/sweeps/{sweep_id}").status_code == 404
+        assert c.get(f"/api/robustness/{study_id}").status_code == 200
+    finally:
+        live.close_clients()
+        second.stop()

@@ -128,3 +128,17 @@ def test_a_newer_database_is_refused(tmp_path: Path) -> None:
     conn.close()
     with pytest.raises(migrations.NewerDatabase, match="newer"):
         Store(path)
+
+
+def test_v1_database_gains_the_grid_jobs_table(v1: Path) -> None:
+    """Step 6: finished sweeps and studies are kept (``store.grid``); a v1 file gets the table."""
+    store = Store(v1)
+    try:
+        doc = {"kind": "sweep", "status": "finished", "rows": [{"index": 0, "best_cost": 0.5}]}
+        store.grid.save("g1", kind="sweep", owner="alice", status="finished", created_at=1.0,
+                        updated_at=2.0, document=doc)
+        row = store.grid.get("g1")
+        assert row is not None and row.document == doc and row.owner == "alice"
+        assert store.grid.delete("g1") and store.grid.get("g1") is None
+    finally:
+        store.close()

@@ -345,21 +345,27 @@ def batch_specs(sweep: SweepPlan, indices: Sequence[int]) -> list[tuple[int, lis
 
 def columns(sweep: SweepPlan) -> list[str]:
     """Column names of the flat (CSV) table."""
-    plant = sweep.plant
-    outs = [s.name for s in plant.outputs]
-    ins = [s.name for s in plant.inputs]
-    p, q = plant.n_inputs, plant.n_outputs
-    cols = ["index", *(a.path for a in sweep.axes), "status", "episodes", "best_episode",
+    return columns_of([a.path for a in sweep.axes], [s.name for s in sweep.plant.outputs],
+                      [s.name for s in sweep.plant.inputs])
+
+
+def columns_of(axes: Sequence[str], outputs: Sequence[str], inputs: Sequence[str]) -> list[str]:
+    """Column names of the flat table of a sweep over ``axes`` (paths) of a plant."""
+    p, q = len(inputs), len(outputs)
+    cols = ["index", *axes, "status", "episodes", "best_episode",
             "best_cost", "diverged_at", "stable", "spectral_radius", "eta_max"]
-    cols += [f"iae[{name}]" for name in outs] + [f"max_abs_u[{name}]" for name in ins]
+    cols += [f"iae[{name}]" for name in outputs] + [f"max_abs_u[{name}]" for name in inputs]
     cols += [f"{g}[{i}][{j}]" for g in ("Kp", "Ki", "Kd") for i in range(p) for j in range(q)]
     return cols
 
 
 def flat_row(sweep: SweepPlan, row: dict[str, Any]) -> list[Any]:
     """One row of the flat table, in :func:`columns` order (``None`` where unknown)."""
-    plant = sweep.plant
-    p, q = plant.n_inputs, plant.n_outputs
+    return flat_row_of(sweep.plant.n_inputs, sweep.plant.n_outputs, row)
+
+
+def flat_row_of(p: int, q: int, row: dict[str, Any]) -> list[Any]:
+    """One row of the flat table of a plant with ``p`` inputs and ``q`` outputs."""
     iae = row.get("iae") or [None] * q
     mau = row.get("max_abs_u") or [None] * p
     gains = row.get("gains") or {}
@@ -371,6 +377,13 @@ def flat_row(sweep: SweepPlan, row: dict[str, Any]) -> list[Any]:
         mat = gains.get(g)
         out += [mat[i][j] if mat else None for i in range(p) for j in range(q)]
     return out
+
+
+def table_of(doc: dict[str, Any]) -> tuple[list[str], list[list[Any]]]:
+    """A sweep document's rows as a flat table (columns, rows), ordered by point."""
+    outputs, inputs = doc["outputs"], doc["inputs"]
+    cols = columns_of([a["path"] for a in doc["axes"]], outputs, inputs)
+    return cols, [flat_row_of(len(inputs), len(outputs), r) for r in doc["rows"]]
 
 
 def run_sweep(spec: dict[str, Any],

@@ -7,7 +7,9 @@ batched into Dask tasks. One thread per job submits its tasks and collects them 
 outstanding futures; a worker that dies mid-task is Dask's business: the scheduler reruns
 its tasks elsewhere, so no point is lost.
 
-Jobs live in memory only (the last ``MAX_KEPT`` finished ones); a restart forgets them.
+Running jobs live in memory (with the last ``MAX_KEPT`` finished ones); when a job ends its
+document is also written to the store (``store.grid``), so after a restart ``GET``, export
+and delete still find it (as a :class:`StoredJob`).
 """
 
 from __future__ import annotations
@@ -27,6 +29,7 @@ from pidlab.service.cluster import Cluster, batch_size
 from pidlab.service.hub import Hub
 from pidlab.service.limits import LimitExceeded
 from pidlab.service.store import new_id
+from pidlab.service.store.grid import GridRepository, GridRow
 
 log = logging.getLogger("pidlab.grid")
 
@@ -113,6 +116,10 @@ class GridJob:
     collected: bool = False  # the collector has left its loop
 
     @property
+    def kind(self) -> str:
+        return self.work.kind
+
+    @property
     def outstanding(self) -> int:
         return 0 if self.status not in ACTIVE else self.work.n_units - len(self.units_done)
 
@@ -125,12 +132,47 @@ class GridJob:
         return doc
 
 
+@dataclass(eq=False)
+class StoredJob:
+    """A finished job read back from the store (the server no longer holds it in memory)."""
+
+    id: str
+    owner: str
+    kind: str
+    status: str
+    created_at: float
+    updated_at: float
+    doc: dict[str, Any]
+
+    @classmethod
+    def of(cls, row: GridRow) -> StoredJob:
+        return cls(row.id, row.owner, row.kind, row.status, row.created_at, row.updated_at,
+                   row.document)
+
+    @property
+    def n_tasks(self) -> int:
+        return int(self.doc.get("n_tasks", 0))
+
+    @property
+    def batch(self) -> int:
+        return int(self.doc.get("batch", 0))
+
+    def document(self) -> dict[str, Any]:
+        doc = dict(self.doc)
+        doc.pop("n_tasks", None)
+        doc.pop("batch", None)
+        return doc
+
+
 class GridManager:
-    """Runs sweep and robustness jobs on a :class:`Cluster`; thread-safe."""
+    """Runs sweep and robustness jobs on a :class:`Cluster`; thread-safe. With a ``store``,
+    every finished job's document is kept there too."""
 
     def __init__(self, cluster: Cluster, *, max_points_per_owner: int | None = None,
-                 clock: Callable[[], float] = time.time) -> None:
+                 clock: Callable[[], float] = time.time,
+                 store: GridRepository | None = None) -> None:
         self.cluster = cluster
+        self.store = store
         self.max_points_per_owner = max_points_per_owner or points_per_owner()
         self._clock = clock
         self._lock = threading.Lock()
@@ -173,6 +215,14 @@ class GridManager:
             return None
         return job
 
+    def find(self, job_id: str, kind: str) -> GridJob | StoredJob | None:
+        """The job in memory, else a finished one from the store."""
+        job = self.get(job_id, kind)
+        if job is not None or self.store is None:
+            return job
+        row = self.store.get(job_id)
+        return StoredJob.of(row) if row is not None and row.kind == kind else None
+
     # -- cancel and delete -----------------------------------------------------------
     def cancel(self, job_id: str, wait: float = 10.0) -> bool:
         job = self.get(job_id)
@@ -183,11 +233,13 @@ class GridManager:
         return True
 
     def delete(self, job_id: str) -> bool:
-        if not self.cancel(job_id):
-            return False
-        with self._lock:
-            self._jobs.pop(job_id, None)
-        return True
+        found = self.cancel(job_id)
+        if found:
+            with self._lock:
+                self._jobs.pop(job_id, None)
+        if self.store is not None:
+            found = self.store.delete(job_id) or found
+        return found
 
     # -- running ---------------------------------------------------------------------
     def _run(self, job: GridJob) -> None:
@@ -200,9 +252,22 @@ class GridManager:
             job.status, job.reason = status, reason
             job.updated_at = self._clock()
             done, total = len(job.units_done), job.work.n_units
+        self._keep(job)
         job.hub.close(dumps({"type": "end", "status": status, "reason": reason, "done": done,
                              "n_units": total}).decode())
         job.ended.set()
+
+    def _keep(self, job: GridJob) -> None:
+        """Write the finished job's document to the store (unless it was deleted meanwhile)."""
+        if self.store is None or self.get(job.id) is None:
+            return
+        try:
+            doc = job.document()
+            doc.update(n_tasks=job.n_tasks, batch=job.batch)
+            self.store.save(job.id, kind=job.kind, owner=job.owner, status=job.status,
+                            created_at=job.created_at, updated_at=job.updated_at, document=doc)
+        except Exception:  # the store closing under a shutdown: the job stays in memory
+            log.exception("keeping grid job %s failed", job.id[:8])
 
     def _execute(self, job: GridJob) -> tuple[str, str | None]:
         from distributed import as_completed

@@ -5,7 +5,8 @@ the points run on the cluster (``pidlab.service.grid``). ``GET`` is the document
 (status, rows), ``POST .../stop`` cancels and keeps what ran, ``DELETE`` cancels and forgets,
 ``GET .../export`` downloads the table (CSV; Parquet when pyarrow is installed; JSON), and
 ``WS .../stream`` sends one ``{"type": "point", ...}`` frame per finished point and then
-``{"type": "end", ...}``. Jobs are kept in memory only.
+``{"type": "end", ...}``. Running jobs are in memory; a finished one is also kept in the
+SQLite store, so it outlives a restart.
 """
 
 from __future__ import annotations
@@ -39,7 +40,7 @@ from pidlab.contract.grid import RobustnessRequest, SweepRequest
 from pidlab.core import robustness, sweep
 from pidlab.encoding import dumps
 from pidlab.service.cluster import Cluster
-from pidlab.service.grid import GridJob, GridManager, robustness_work, sweep_work
+from pidlab.service.grid import GridJob, GridManager, StoredJob, robustness_work, sweep_work
 from pidlab.service.hub import SubscriberDropped
 from pidlab.service.identity import Identity
 from pidlab.service.settings import Settings
@@ -65,7 +66,7 @@ class JobCreated(BaseModel):
 # -- wiring --------------------------------------------------------------------------
 def install(app: FastAPI) -> None:
     """Create the job manager (the cluster starts on the first job) and add the routes."""
-    app.state.grid = GridManager(Cluster.from_env())
+    app.state.grid = GridManager(Cluster.from_env(), store=app.state.store.grid)
     app.include_router(router)
 
 
@@ -89,7 +90,7 @@ _ERRORS: dict[int | str, dict[str, Any]] = {404: {"model": GridProblem}, 403: {"
 _KIND_NAME = {"sweep": "sweep", "robustness": "robustness study"}
 
 
-def _document(job: GridJob, identity: Identity) -> bytes:
+def _document(job: GridJob | StoredJob, identity: Identity) -> bytes:
     doc = job.document()
     doc.update(created_at=iso(job.created_at), updated_at=iso(job.updated_at),
                mine=job.owner == identity.id, n_tasks=job.n_tasks, batch=job.batch)
@@ -110,8 +111,12 @@ async def _create(request: Request, kind: str, body: dict[str, Any], identity: I
                         status_code=202)
 
 
+async def _find(request: Request, kind: str, job_id: str) -> GridJob | StoredJob | None:
+    return await run_in_threadpool(_grid(request.app).find, job_id, kind)
+
+
 async def _get(request: Request, kind: str, job_id: str, identity: Identity) -> Response:
-    job = _grid(request.app).get(job_id, kind)
+    job = await _find(request, kind, job_id)
     if job is None:
         raise NotFound(f"no {_KIND_NAME[kind]} with this id")
     return RawJSONResponse(await run_in_threadpool(_document, job, identity))
@@ -119,7 +124,7 @@ async def _get(request: Request, kind: str, job_id: str, identity: Identity) -> 
 
 async def _stop(request: Request, kind: str, job_id: str, identity: Identity, forget: bool) -> Response:
     grid = _grid(request.app)
-    job = grid.get(job_id, kind)
+    job = await _find(request, kind, job_id)
     if job is None:
         raise NotFound(f"no {_KIND_NAME[kind]} with this id")
     if job.owner != identity.id and not identity.instructor:
@@ -128,17 +133,17 @@ async def _stop(request: Request, kind: str, job_id: str, identity: Identity, fo
     if forget:
         await run_in_threadpool(grid.delete, job_id)
         return Response(status_code=204)
-    await run_in_threadpool(grid.cancel, job_id)
+    if isinstance(job, GridJob):
+        await run_in_threadpool(grid.cancel, job_id)
     return RawJSONResponse(await run_in_threadpool(_document, job, identity))
 
 
-def table(job: GridJob) -> tuple[list[str], list[list[Any]]]:
+def table(job: GridJob | StoredJob) -> tuple[list[str], list[list[Any]]]:
     """The job's rows as a flat table (columns, rows), ordered by point."""
     doc = job.document()
     rows = doc["rows"]
-    if job.work.kind == "sweep":
-        plan = job.work.plan
-        return sweep.columns(plan), [sweep.flat_row(plan, r) for r in rows]
+    if job.kind == "sweep":
+        return sweep.table_of(doc)
     outputs, inputs = doc["outputs"], doc["inputs"]
     cols = ["controller", "scenario", "sample", "status", "stable", "spectral_radius",
             "disk_margin_input", "disk_margin_output",
@@ -188,7 +193,7 @@ def _has_pyarrow() -> bool:
 
 
 async def _export(request: Request, kind: str, job_id: str, identity: Identity, fmt: str) -> Response:
-    job = _grid(request.app).get(job_id, kind)
+    job = await _find(request, kind, job_id)
     if job is None:
         raise NotFound(f"no {_KIND_NAME[kind]} with this id")
     stem = f"pidlab-{kind}-{job_id[:8]}"
@@ -214,9 +219,12 @@ async def _stream(websocket: WebSocket, kind: str, job_id: str) -> None:
     if not identity.authorized:
         await websocket.close(code=CLOSE_UNAUTHORIZED, reason="this server needs the access code")
         return
-    job = _grid(websocket.app).get(job_id, kind)
+    job = await run_in_threadpool(_grid(websocket.app).find, job_id, kind)
     if job is None:
         await websocket.close(code=CLOSE_NOT_FOUND, reason=f"no {_KIND_NAME[kind]} with this id")
+        return
+    if isinstance(job, StoredJob):  # finished before the restart: its rows, then the end
+        await _replay(websocket, job)
         return
     _, backlog, sub = job.hub.subscribe(STREAM_SLACK)
 
@@ -251,6 +259,19 @@ async def _stream(websocket: WebSocket, kind: str, job_id: str) -> None:
         watcher.cancel()
         with contextlib.suppress(BaseException):  # deliberate: how the cancelled helper ended
             await watcher
+
+
+async def _replay(websocket: WebSocket, job: StoredJob) -> None:
+    doc = job.document()
+    try:
+        for row in doc["rows"]:
+            await websocket.send_text(dumps({"type": "point", **row}).decode())
+        await websocket.send_text(dumps({
+            "type": "end", "status": doc["status"], "reason": doc["reason"],
+            "done": doc.get("done_units", len(doc["rows"])), "n_units": doc.get("n_units")}).decode())
+        await websocket.close()
+    except (WebSocketDisconnect, RuntimeError, OSError):
+        pass
 
 
 # -- routes --------------------------------------------------------------------------

@@ -11,6 +11,7 @@ import secrets
 from pathlib import Path
 
 from pidlab.service.store.db import Database
+from pidlab.service.store.grid import GridRepository
 from pidlab.service.store.names import NameRepository
 from pidlab.service.store.results import QuotaExceeded, ResultKind, ResultRepository, ResultSummary
 from pidlab.service.store.sessions import (
@@ -46,6 +47,7 @@ class Store:
         self.results = ResultRepository(self.db, max_per_owner=max_results_per_owner,
                                         max_bytes_per_owner=max_result_bytes_per_owner)
         self.names = NameRepository(self.db)
+        self.grid = GridRepository(self.db)  # finished sweeps and robustness studies
 
     def close(self) -> None:
         """Close every connection (idempotent)."""

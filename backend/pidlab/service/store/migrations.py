@@ -146,12 +146,29 @@ def _large_pages(conn: sqlite3.Connection) -> None:
     conn.execute("PRAGMA journal_mode = WAL")
 
 
+def _grid_jobs(conn: sqlite3.Connection) -> None:
+    """Version 6: finished sweep and robustness jobs (``store.grid``), so a restart keeps them."""
+    _script(conn, """
+        CREATE TABLE grid_jobs (
+            id TEXT PRIMARY KEY,
+            kind TEXT NOT NULL,
+            owner TEXT NOT NULL,
+            status TEXT NOT NULL,
+            created_at REAL NOT NULL,
+            updated_at REAL NOT NULL,
+            document TEXT NOT NULL
+        );
+        CREATE INDEX grid_jobs_by_time ON grid_jobs (updated_at)
+    """)
+
+
 STEPS: tuple[Step, ...] = (
     Step(1, "initial schema", _initial),
     Step(2, "session setup and progress, no stored document", _setup_and_progress),
     Step(3, "saved result sizes", _result_sizes),
     Step(4, "incremental auto-vacuum", _incremental_vacuum, vacuum=True),
     Step(5, "16 KiB pages", _large_pages, vacuum=True),
+    Step(6, "finished grid jobs", _grid_jobs),
 )
 LATEST = STEPS[-1].version
 
