@@ -14,9 +14,10 @@ diverges sooner). In one run it measures
 Each Dask figure is from ``submit`` to the last row back, on a cluster already started and
 warmed (start-up is printed separately: it is paid once per server, not per sweep). It
 prints points per second, the speed-up over the serial loop and the parallel efficiency
-(speed-up / workers), the CPU seconds the workers spent (against the serial loop's: on a
-machine shared with other work, wall-clock efficiency measures the neighbours, CPU time
-measures pidlab's overhead), and checks that every path returned the same rows. Goals on this
+(speed-up / workers), the CPU seconds the workers spent on the sweep (their idle CPU, measured
+for a few seconds after it, taken out; against the serial loop's: on a machine shared with
+other work, wall-clock efficiency measures the neighbours, CPU time pidlab's overhead), and
+checks that every path returned the same rows. Goals on this
 2-core machine: efficiency ≥ 80 % on 2 workers and the whole sweep < 10 s.
 """
 
@@ -32,6 +33,7 @@ from pathlib import Path
 from typing import Any
 
 REPO = Path(__file__).resolve().parents[1]
+IDLE_PROBE_S = 5.0
 sys.path.insert(0, str(REPO / "backend"))
 
 from pidlab.core import jobs, sweep  # noqa: E402
@@ -73,7 +75,14 @@ def on_dask(cluster: Cluster, plan: sweep.SweepPlan
     after = client.run(_cpu_seconds)
     assert job.status == "finished", job.reason
     cpu = sum(after[w] - before.get(w, 0.0) for w in after)
-    return elapsed, cpu, job.document()["rows"], job.n_tasks
+    # What the workers burn doing nothing (heartbeats, the event loop) over the same time:
+    # not scheduling cost, and it grows with the wall clock a loaded machine stretches.
+    time.sleep(IDLE_PROBE_S)
+    idle = client.run(_cpu_seconds)
+    idle_rate = sum(idle[w] - after[w] for w in idle) / IDLE_PROBE_S
+    print(f"    (idle worker CPU {1e3 * idle_rate:.0f} ms/s: ≈ {idle_rate * elapsed:.2f} s of the "
+          f"{cpu:.2f} s during the sweep)")
+    return elapsed, cpu - idle_rate * elapsed, job.document()["rows"], job.n_tasks
 
 
 def start_processes(n_workers: int, log_dir: Path) -> tuple[str, list[subprocess.Popen[bytes]]]:
@@ -110,8 +119,10 @@ def main() -> None:
     jobs.warmup()
     t_serial, cpu_serial, reference = serial(plan)
     results: list[tuple[str, int, float, int]] = []
+    cpus: dict[str, float] = {}
 
     def report(name: str, workers: int, elapsed: float, cpu: float, tasks: int) -> None:
+        cpus[name] = cpu
         speedup = t_serial / elapsed
         print(f"  {name:<34} {elapsed:7.2f} s  {n / elapsed:7.1f} points/s  speed-up {speedup:4.2f}×"
               f"  efficiency {100 * speedup / workers:5.1f} %  worker CPU {cpu:6.2f} s "
@@ -148,12 +159,17 @@ def main() -> None:
         for p in reversed(procs):
             p.kill()
             p.wait(30)
-    one = next(e for name, w, e, _ in results if w == 1)
+    one_name, one = next((name, e) for name, w, e, _ in results if w == 1)
     overhead = (one - t_serial) / t_serial
-    print(f"Dask overhead on 1 worker vs the serial loop: {100 * overhead:+.1f} % (goal < 10 %)")
+    print(f"Dask overhead on 1 worker vs the serial loop: {100 * overhead:+.1f} % wall clock, "
+          f"{100 * (cpus[one_name] - cpu_serial) / cpus[one_name]:+.1f} % of the worker's CPU "
+          "time beyond the serial loop's (goal < 10 %; on a loaded machine the wall clock "
+          "measures the neighbours, the CPU time pidlab's scheduling)")
     two = [e for name, w, e, _ in results if w == 2]
     print(f"2 workers: efficiency {100 * t_serial / (2 * min(two)):.0f} % (goal ≥ 80 %), "
           f"whole sweep {min(two):.2f} s (goal < 10 s); rows identical on every path")
+    print(f"serial CPU per point {1e3 * cpu_serial / n:.1f} ms: {n} points on 2 idle cores would "
+          f"take {cpu_serial / 2:.1f} s; load average at the end {os.getloadavg()[0]:.1f}")
 
 
 if __name__ == "__main__":

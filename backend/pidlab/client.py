@@ -122,11 +122,16 @@ def _robustness_records(doc: dict[str, Any]) -> list[dict[str, Any]]:
     out = []
     for r in doc["rows"]:
         rec = {k: r.get(k) for k in ("controller", "scenario", "sample", "status", "stable",
-                                     "spectral_radius")}
+                                     "spectral_radius", "disk_margin_input",
+                                     "disk_margin_output")}
         for name, v in zip(outputs, r.get("iae") or [None] * len(outputs), strict=True):
             rec[f"iae[{name}]"] = v
         for name, v in zip(inputs, r.get("max_abs_u") or [None] * len(inputs), strict=True):
             rec[f"max_abs_u[{name}]"] = v
+        if "delay" in r:
+            rec["delay"] = r["delay"]
+        for name, v in sorted((r.get("params") or {}).items()):
+            rec[f"params[{name}]"] = v
         out.append(rec)
     return out
 
