@@ -7,9 +7,9 @@ Starts a real ``pidlab serve`` and measures, in one run:
 2. **A default session at the Lab's default pace** (``lab``), on a warm server and a warm
    page: Start is clicked and the page is watched until the session's status is shown as
    ended. Printed: how many times the cost plot was redrawn with episodes on it (goal ≥ 20),
-   how many times the outputs plot was redrawn with a part-drawn episode on it (step-level
-   progress), the time from the click on Start to the first step drawn (the page's
-   ``pidlab:first-step`` mark; goal ≤ 300 ms), the longest task while streaming
+   how many distinct part-drawn states of an episode the outputs plot showed (step-level
+   progress, sampled every animation frame), the time from the click on Start to the
+   first step drawn (the page's ``pidlab:first-step`` mark; goal ≤ 300 ms), the longest task while streaming
    (PerformanceObserver ``longtask``; goal none over 50 ms) and the wall time of the whole
    session on screen. The baseline, same run, same page: the same session at ``instant``.
 3. **30 paced readers at once**: 30 students (each its own identity) start a default session
@@ -79,14 +79,19 @@ def watch_session(page: Any, pace: str, timeout_s: float = 120.0) -> dict[str, A
       window.__traj0 = window.pidlab.trajDrawTimes.length;
       window.__partial = 0;
       const el = document.querySelector('[data-plot=outputs]');
-      if (!window.__watching && el.on) {  // Plotly's own event emitter, not a DOM event
-        window.__watching = true;
-        el.on('plotly_afterplot', () => {
-          const d = el.data || [];
-          if (d.some(t => /^episode \\d+$/.test(t.name) && t.x.length > 0 && t.x.length < 300
-                      && t.line.color !== '#9aa3af')) window.__partial += 1;
-        });
-      }
+      // each animation frame: is a part-drawn episode on the outputs plot, and a new one?
+      let seen = null;
+      const sample = () => {
+        const d = el.data || [];
+        const cur = d.find(t => /^episode \\d+$/.test(t.name) && t.line && t.line.color !== '#9aa3af'
+                            && t.x.length > 0 && t.x.length < 300);
+        const key = cur ? `${cur.name}:${cur.x.length}` : null;
+        if (key && key !== seen) window.__partial += 1;
+        seen = key;
+        if (!window.__sampleStop) requestAnimationFrame(sample);
+      };
+      window.__sampleStop = false;
+      requestAnimationFrame(sample);
       document.querySelector('[data-start]').addEventListener('click',
         () => { window.__t0 = performance.now(); }, { capture: true, once: true });
     }""")
@@ -100,6 +105,7 @@ def watch_session(page: Any, pace: str, timeout_s: float = 120.0) -> dict[str, A
     wall = time.perf_counter() - t0
     page.wait_for_timeout(400)  # the last batched redraws
     got = page.evaluate("""() => {
+      window.__sampleStop = true;
       const first = performance.getEntriesByName('pidlab:first-step')[0];
       const costTimes = window.pidlab.drawTimes.slice(window.__cost0);
       return {
