@@ -187,14 +187,15 @@ class Episode:
         else:
             x_target, u_base = np.zeros(n), scenario.u0
         sat = controller.saturation
+        self._learning: engine.Learning | engine.DelayedLearning
         if law is not None:
             self._learning = engine.Learning(_c(law.jacobian.T), _c(law.W_P), _c(law.W_I),
                                              _c(law.W_D), float(law.eta), False)
             if law.taps is not None:
                 lags, mats = law.taps
-                self._learning = self._learning._replace(
-                    lags=np.ascontiguousarray(lags, dtype=np.int64),
-                    Mt=_c(np.transpose(mats, (0, 2, 1))))
+                self._learning = engine.DelayedLearning(
+                    *self._learning, np.ascontiguousarray(lags, dtype=np.int64),
+                    _c(np.transpose(mats, (0, 2, 1))))
         else:
             self._learning = engine.Learning(np.zeros((p, q)), np.zeros(q), np.zeros(q),
                                              np.zeros(q), 0.0, False)

@@ -20,6 +20,7 @@ loops beat numpy calls. ``pidlab.core.simulate`` is the caller that builds the a
 from pidlab.core.engine.arguments import (
     ControlLaw,
     Conventions,
+    DelayedLearning,
     EpisodeStatus,
     Learning,
     Limits,
@@ -34,6 +35,7 @@ from pidlab.core.engine.loop import run_episode
 __all__ = [
     "ControlLaw",
     "Conventions",
+    "DelayedLearning",
     "EpisodeStatus",
     "Learning",
     "Limits",

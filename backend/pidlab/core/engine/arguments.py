@@ -74,20 +74,10 @@ class ControlLaw(NamedTuple):
     anti_windup: bool
 
 
-#: No taps: the paper's one-step law (the loop then never reads ``lags``/``Mt``).
-NO_LAGS = np.zeros(0, dtype=np.int64)
-NO_TAPS = np.zeros((0, 0, 0))
-
-
 class Learning(NamedTuple):
     """The cost weights (eqs. 23-25) and, when ``enabled``, the learning law (eqs. 27-31).
 
     ``Jt`` (p, q) is Ĵᵀ; ``W_P``/``W_I``/``W_D`` (q,) the diagonals of the weights.
-
-    With taps (``lags`` non-empty) the loop runs the delayed-regressor law instead
-    (docs/paper.md §3): ΔK = η Σ_t Mt[t] W e(t_n) ξᵀ(t_{n − lags[t]}), ``Mt`` (m, p, q)
-    the transposed tap matrices (a horizon Ĵ_h split by lag, or Markov parameters M_j),
-    ``lags`` (m,) int64 ≥ 1. Empty taps (the default) are the paper's one-step law on Jt.
     """
 
     Jt: np.ndarray
@@ -96,8 +86,26 @@ class Learning(NamedTuple):
     W_D: np.ndarray
     eta: float
     enabled: bool
-    lags: np.ndarray = NO_LAGS
-    Mt: np.ndarray = NO_TAPS
+
+
+class DelayedLearning(NamedTuple):
+    """:class:`Learning` with taps: the delayed-regressor law (docs/paper.md §3),
+    ΔK = η Σ_t Mt[t] W e(t_n) ξᵀ(t_{n − lags[t]}).
+
+    ``Mt`` (m, p, q) are the transposed tap matrices (a horizon Ĵ_h split by lag, or the
+    Markov parameters M_j), ``lags`` (m,) int64 ≥ 1. Given this instead of a
+    :class:`Learning`, the engine runs its delayed loop (a ring of past regressors); the
+    paper's one-step loop never sees it.
+    """
+
+    Jt: np.ndarray
+    W_P: np.ndarray
+    W_I: np.ndarray
+    W_D: np.ndarray
+    eta: float
+    enabled: bool
+    lags: np.ndarray
+    Mt: np.ndarray
 
 
 class Limits(NamedTuple):

@@ -25,6 +25,7 @@ from numba import njit
 from pidlab.core.engine.arguments import (
     ControlLaw,
     Conventions,
+    DelayedLearning,
     EpisodeStatus,
     Learning,
     Limits,
@@ -90,11 +91,11 @@ def _compile_loop(kind: type, source_key: int, conventions: Conventions, delayed
         ed_prev = np.zeros(q)
         u = np.empty(p)
         step = np.empty((3, p))
-        lag_max = 1
-        if delayed:
+        if delayed:  # a compile-time constant: the one-step loop has none of these lines
+            lag_max = 1
             for t in range(learning.lags.shape[0]):
                 lag_max = max(lag_max, learning.lags[t])
-        ring = np.zeros((lag_max if delayed else 1, 3, q))
+            ring = np.zeros((lag_max, 3, q))
         cost = 0.0
         # the arrays the equations read, unpacked once
         H, noise, ref, dist, Y, U = plant.H, signals.noise, signals.ref, signals.dist, record.Y, record.U
@@ -145,8 +146,9 @@ def _compile_loop(kind: type, source_key: int, conventions: Conventions, delayed
             if hold:  # conditional integration: hold e_I while the input is clipped
                 for i in range(q):
                     eI[i] = 0.0 if k == k_first else eI_prev[i]
-            if delayed and k >= k_on:
-                remember(ring, k, e, eI, ed)
+            if delayed:  # noqa: SIM102 - alone, so numba prunes it (and ring) from the one-step loop
+                if k >= k_on:
+                    remember(ring, k, e, eI, ed)
             advance(plant.dynamics, x, u, dt, x_next)
             for i in range(n):
                 x[i] = x_next[i]
@@ -198,14 +200,14 @@ def run_episode(
     plant: PlantArrays,
     signals: Signals,
     law: ControlLaw,
-    learning: Learning,
+    learning: Learning | DelayedLearning,
     conventions: Conventions,
     limits: Limits,
     gains: WorkingGains,
     record: Record,
 ) -> tuple[EpisodeStatus, int, float]:
     """Run one episode; with ``learning.enabled`` update ``gains`` in place (eqs. 27-31, or
-    the delayed-regressor law when ``learning.lags`` has taps).
+    the delayed-regressor law when ``learning`` is a :class:`DelayedLearning`).
 
     Fills ``record.Y``/``record.U`` with the measured outputs and applied inputs (the input
     includes the disturbance and is clipped to the actuator's range) and returns
@@ -213,7 +215,7 @@ def run_episode(
     Σ (C_P + C_I + C_D) over the control window (eqs. 23-25, at every t_{n+1} once control
     is on).
     """
-    delayed = learning is not None and bool(learning.enabled and learning.lags.shape[0])
+    delayed = isinstance(learning, DelayedLearning)
     loop = compiled_loop(type(plant.dynamics), conventions, delayed)
     status, k_end, cost = loop(plant, signals, law, learning, limits, gains, record)
     return EpisodeStatus(status), int(k_end), float(cost)
