@@ -1,5 +1,7 @@
 /** REST and WebSocket client for the pidlab API: the only module that talks to the server. */
 
+import { inPageWords } from "./fields.js";
+
 const BASE = "/api";
 
 /** An API answer that was not 2xx, with its field errors (if any) in plain words. */
@@ -19,23 +21,23 @@ export class ApiError extends Error {
     return detail.map((d) => {
       const loc = Array.isArray(d.loc) ? d.loc.slice() : [];
       if (loc[0] === "body" || loc[0] === "query" || loc[0] === "path") loc.shift();
-      return { loc, msg: cleanMsg(String(d.msg ?? "invalid value")) };
+      return { loc, msg: inPageWords(loc, String(d.msg ?? "invalid value")) };
     });
   }
 }
 
-function cleanMsg(msg) {
-  // pydantic prefixes custom errors with "Value error, "; students need only the sentence.
-  const s = msg.replace(/^Value error, /, "").trim();
-  if (!s) return s;
-  return s.charAt(0).toUpperCase() + s.slice(1) + (/[.!?)]$/.test(s) ? "" : ".");
+/** The server's words as the page's (field names as the page labels them): fields.js's one mapper. */
+function cleanMsg(msg, loc = []) {
+  const at = Array.isArray(loc) ? loc.slice() : [];
+  if (at[0] === "body" || at[0] === "query" || at[0] === "path") at.shift();
+  return inPageWords(at, msg);
 }
 
 function describe(status, body, retryAfter) {
   const detail = body && body.detail;
   if (typeof detail === "string") return cleanMsg(detail);
   if (Array.isArray(detail) && detail.length) {
-    return detail.map((d) => cleanMsg(String(d.msg ?? ""))).join(" ");
+    return detail.map((d) => cleanMsg(String(d.msg ?? ""), d.loc)).join(" ");
   }
   if (status === 401) return "This server needs an access code.";
   if (status === 403) return "Only the owner of this session (or an instructor) may do that.";
@@ -97,6 +99,7 @@ export const api = {
   /** Describe any plant spec (catalog id with params, or a custom state-space model). */
   describePlant: (plant) => request("POST", "/plants/describe", { body: { plant } }),
 
+  presets: () => request("GET", "/presets"),
   probe: (body) => request("POST", "/probes", { body }),
   simulate: (body, signal) => request("POST", "/simulations", { body, signal }),
   convergence: (body, signal) => request("POST", "/convergence", { body, signal }),

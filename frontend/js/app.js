@@ -16,6 +16,7 @@ import {
 import { initHistory, refreshHistory } from "./views/history.js";
 import { initInstructor, showInstructor } from "./views/instructor.js";
 import { initSweeps, sweepState } from "./views/sweeps.js";
+import { initPresets } from "./views/presets.js";
 
 /* ------------------------------------------------------------------ theme */
 
@@ -172,7 +173,8 @@ async function main() {
   performance.mark("pidlab:access");
   try {
     await initPlant();
-    await loadPlant(currentSpec());
+    // A preset empties the Lab's session area first: what is on screen is then what the form says.
+    await Promise.all([loadPlant(currentSpec()), initPresets({ clear: () => { reset(); rememberSession(null); } })]);
   } catch (err) {
     banner(`Could not load the plants: ${err.message}`);
   }

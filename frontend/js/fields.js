@@ -159,7 +159,7 @@ export function showApiErrors(fieldErrors, scopes) {
       first = first || target;
       firstNote = firstNote || note;
     } else {
-      unmatched.push(loc.length ? `${loc.join(" › ")}: ${msg}` : msg);
+      unmatched.push(msg); // the message names its field in the page's words (inPageWords)
     }
   }
   if (first) {
@@ -179,4 +179,135 @@ export function showLocalErrors(errors) {
     notes[0].scrollIntoView({ block: "nearest" });
   }
   return errors.length > 0;
+}
+
+/* ------------------------------------------------------------ server messages in the page's words */
+
+/**
+ * The page's label for each request field the server may name (the visible label of its
+ * control): the one table that turns "scenario.control_start: control_start must be …" into
+ * "Control start must be …". Keys are body paths without indices; the longest prefix wins.
+ */
+export const FIELD_LABELS = Object.freeze({
+  plant: "Plant",
+  "plant.A": "A",
+  "plant.B": "B",
+  "plant.C": "C",
+  "plant.D": "D",
+  "plant.dt": "Sample time Δt",
+  "plant.domain": "Model domain",
+  "plant.input_names": "Input names",
+  "plant.output_names": "Output names",
+  "plant.params": "Plant parameters",
+  scenario: "Scenario",
+  "scenario.duration": "Duration",
+  "scenario.control_start": "Control start",
+  "scenario.seed": "Seed",
+  "scenario.disturbance": "Disturbance",
+  "scenario.disturbance.type": "Disturbance",
+  "scenario.disturbance.frequency": "Frequency",
+  "scenario.disturbance.amplitude": "Amplitude",
+  "scenario.disturbance.phase": "Phase",
+  "scenario.disturbance.time": "Step time",
+  "scenario.noise_std": "Measurement noise σ",
+  "scenario.x0": "Initial state x0",
+  "scenario.u0": "Operating-point input u0",
+  "scenario.reference": "Reference d",
+  weights: "The weights W_P, W_I, W_D",
+  "weights.W_P": "W_P",
+  "weights.W_I": "W_I",
+  "weights.W_D": "W_D",
+  eta: "η (learning rate)",
+  max_episodes: "Max episodes",
+  tolerance: "Tolerance",
+  patience: "Patience",
+  jacobian: "Ĵ",
+  initial_gains: "Initial gains",
+  "initial_gains.Kp": "Initial K_P",
+  "initial_gains.Ki": "Initial K_I",
+  "initial_gains.Kd": "Initial K_D",
+  u0: "Operating point u0",
+  delta_u: "Pulse size Δu",
+  settle_time: "Settle time",
+  spacing: "Spacing",
+  method: "Method",
+  repeats: "Repeats",
+  seed: "Probe seed",
+  noise_std: "Probe noise σ",
+  probe: "Probe settings",
+  code: "Access code",
+  name: "Name",
+});
+
+/** Bare field names that a message may use inside its sentence ("… lower max_episodes"). */
+const BARE = Object.freeze({
+  control_start: "control start",
+  max_episodes: "max episodes",
+  noise_std: "noise σ",
+  settle_time: "settle time",
+  delta_u: "Δu",
+  initial_gains: "initial gains",
+});
+
+/** `["scenario", "x0", 2]` → "Initial state x0 (entry 3)"; `["jacobian", 1, 0]` → "Ĵ (row 2, column 1)". */
+export function labelFor(loc) {
+  const parts = (loc || []).filter((p) => typeof p === "string");
+  const indices = (loc || []).filter((p) => typeof p === "number");
+  let label = null;
+  for (let k = parts.length; k > 0 && !label; k--) label = FIELD_LABELS[parts.slice(0, k).join(".")] || null;
+  if (!label) return null;
+  if (indices.length === 1) label += ` (entry ${indices[0] + 1})`;
+  else if (indices.length === 2) label += ` (row ${indices[0] + 1}, column ${indices[1] + 1})`;
+  return label;
+}
+
+/** The server's path for `loc`: `scenario.x0[2]` (as `pidlab.contract.messages.path` writes it). */
+function serverPath(loc) {
+  let out = "";
+  for (const p of loc || []) out += typeof p === "number" ? `[${p}]` : (out ? "." : "") + p;
+  return out;
+}
+
+/** A sentence: first letter capital (Latin only: "η" stays "η"), a full stop at the end. */
+const sentence = (s) => {
+  const t = s.trim();
+  if (!t) return t;
+  return (/^[a-z]/.test(t) ? t.charAt(0).toUpperCase() + t.slice(1) : t) + (/[.!?]\)?$/.test(t) ? "" : ".");
+};
+
+const VERB = /^(must|is|are|may|has|have|needs?|cannot|should|was|were)\b/;
+const escape = (s) => s.replace(/[.*+?^${}()|[\]\\]/g, "\\$&");
+
+/**
+ * A server message in the page's words: the leading field path ("scenario.control_start: ")
+ * and a repeated bare field name become the label the page shows for that field, snake_case
+ * names inside the sentence become words, and it reads as a sentence.
+ *   inPageWords(["scenario", "control_start"], "scenario.control_start: control_start must be between 0 and the duration (5 s)")
+ *     → "Control start must be between 0 and the duration (5 s)."
+ *   inPageWords(["eta"], "eta: must be positive") → "η (learning rate) must be positive."
+ */
+export function inPageWords(loc, msg) {
+  let text = String(msg ?? "").replace(/^Value error, /, "").trim();
+  const at = Array.isArray(loc) ? loc : [];
+  const last = at.filter((p) => typeof p === "string").pop();
+  // a field the page has no label for is named in words ("something_new" → "something new")
+  const label = labelFor(at) || (last ? last.replace(/_/g, " ") : null);
+  const path = serverPath(at);
+  let named = false;
+  if (path && text.startsWith(`${path}:`)) {
+    text = text.slice(path.length + 1).trim();
+    named = true;
+  }
+  if (label) {
+    if (last && new RegExp(`^${escape(last)}(?![\\w\\[])`).test(text)) text = label + text.slice(last.length);
+    else if (named && VERB.test(text)) text = `${label} ${text}`;
+    // "all weights are zero: …" has a subject of its own; "'Staff' is reserved" needs the field
+    else if (named && !/^[a-z]/.test(text)) text = `${label}: ${text}`;
+  }
+  return sentence(words(text));
+}
+
+/** snake_case field names inside a sentence as words ("max_episodes" → "max episodes"). */
+function words(text) {
+  return text.replace(/\b[a-z]+(?:_[a-z0-9]+)+\b/g, (w) => BARE[w] || w.replace(/_/g, " "));
 }
