@@ -110,6 +110,17 @@ export const api = {
   stopSession: (id) => request("POST", `/sessions/${encodeURIComponent(id)}/stop`),
   sessions: (all = false) => request("GET", "/sessions", { query: all ? { all: 1 } : undefined }),
   deleteSession: (id) => request("DELETE", `/sessions/${encodeURIComponent(id)}`),
+  renameSession: (id, name) => request("PATCH", `/sessions/${encodeURIComponent(id)}`, { body: { name } }),
+  /** The best trajectory as CSV text, or null when the session has none (409) or is gone. */
+  trajectoryCsv: async (id) => {
+    const res = await fetch(api.exportUrl(id, "csv", "trajectory"), { credentials: "same-origin" });
+    return res.ok ? res.text() : null;
+  },
+  classView: () => request("GET", "/class"),
+  classDelete: (body) => request("POST", "/class/delete", { body }),
+  classReset: () => request("DELETE", "/class"),
+  classExportUrl: () => `${BASE}/class/export`,
+  signOut: (role = "instructor") => request("DELETE", "/access", { query: { role } }),
   exportUrl: (id, format, what) => {
     const qs = new URLSearchParams({ format });
     if (what) qs.set("what", what);

@@ -23,6 +23,7 @@ from pidlab.api.routes import (
     access,
     analysis,
     boundary,
+    classroom,
     convergence,
     health,
     plants,
@@ -121,7 +122,7 @@ def create_app(settings: Settings | None = None) -> FastAPI:
     app.add_middleware(GateMiddleware, gate=gate)
     app.add_middleware(GZipMiddleware, minimum_size=1024, compresslevel=6)
     for module in (health, plants, probes, simulations, boundary, convergence, sessions, stream,
-                   access, analysis, vendor, presets):
+                   access, analysis, vendor, presets, classroom):
         app.include_router(module.router)
     sweeps.install(app)  # sweeps and robustness on the Dask cluster
 

@@ -4,14 +4,18 @@ from __future__ import annotations
 
 from pidlab.contract.requests import (
     AccessRequest,
+    ClassDeleteRequest,
     ConvergenceRequest,
     DescribeRequest,
     NameRequest,
     ProbeRequest,
+    SessionPatch,
     SessionRequest,
     SimulationRequest,
 )
 from pidlab.contract.responses import (
+    ClassDeleted,
+    ClassStudent,
     Convergence,
     Health,
     Me,
@@ -30,8 +34,9 @@ from pidlab.contract.responses import (
 _Response = ResponseModel  # the base of a route's own response model
 
 __all__ = [
-    "AccessRequest", "Convergence", "ConvergenceRequest", "DescribeRequest", "Health", "Me",
-    "NameRequest", "PlantDocument", "PlantSummary", "Problem", "ProbeRequest", "ProbeResult",
-    "SavedItem", "SessionCreated", "SessionDocument", "SessionListItem", "SessionRequest",
-    "SimulationRequest", "SimulationResult", "ResponseModel",
+    "AccessRequest", "ClassDeleteRequest", "ClassDeleted", "ClassStudent", "Convergence",
+    "ConvergenceRequest", "DescribeRequest", "Health", "Me", "NameRequest", "PlantDocument",
+    "PlantSummary", "ProbeRequest", "ProbeResult", "Problem", "ResponseModel", "SavedItem",
+    "SessionCreated", "SessionDocument", "SessionListItem", "SessionPatch", "SessionRequest",
+    "SimulationRequest", "SimulationResult"
 ]

@@ -300,6 +300,19 @@ class NameRequest(ContractModel):
     name: Annotated[str, Field(max_length=60)] | None
 
 
+class SessionPatch(ContractModel):
+    """``PATCH /api/sessions/{id}``: the session's name (null or empty clears it)."""
+
+    name: Annotated[str, Field(max_length=80)] | None
+
+
+class ClassDeleteRequest(ContractModel):
+    """``POST /api/class/delete``: sessions by id, and every session of some students."""
+
+    ids: Annotated[list[Annotated[str, Field(max_length=100)]], Field(max_length=1000)] = []
+    students: Annotated[list[Annotated[str, Field(max_length=40)]], Field(max_length=1000)] = []
+
+
 #: ``pidlab run`` spec kinds and the body each is.
 RUN_KINDS: dict[str, type[ContractModel]] = {
     "probe": ProbeRequest, "simulation": SimulationRequest, "session": SessionRequest,

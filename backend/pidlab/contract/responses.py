@@ -187,6 +187,7 @@ class SessionDocument(_Response):
     owner: str
     queue_position: int | None = Field(
         None, description="while queued: 1-based place in the fair queue's current order")
+    name: str | None = Field(None, description="the name its owner gave it (PATCH), or null")
 
 
 class SessionListItem(_Response):
@@ -201,6 +202,31 @@ class SessionListItem(_Response):
     best_cost: float | None
     owner: str
     mine: bool
+    name: str | None = Field(None, description="the name its owner gave it, or null")
+    eta: float | None = None
+    weights: dict[str, Any] | None = Field(None, description="W_P, W_I, W_D as requested")
+    jacobian_source: Literal["probe", "given"] | None = Field(
+        None, description="probe: the server ran the Jacobian experiment; given: Ĵ was sent")
+
+
+class ClassStudent(_Response):
+    """``GET /api/class``: one student of the class (an identity with sessions or a name)."""
+
+    student: str = Field(description="the student's short label (guest-xxxxxx): stable, not secret")
+    name: str | None = Field(description="the display name the student chose, or null")
+    sessions: int
+    active: int = Field(description="sessions queued or running now")
+    best_cost: float | None
+    best_session: str | None = Field(description="id of the session with the best cost")
+    last_activity: str | None = Field(description="the latest session change or name change")
+    recent: list[SessionListItem] = Field(description="the student's newest sessions (up to 20)")
+
+
+class ClassDeleted(_Response):
+    """``DELETE /api/class`` and ``POST /api/class/delete``."""
+
+    sessions: int = Field(description="sessions deleted")
+    names: int = Field(description="display names forgotten")
 
 
 class Me(_Response):

@@ -113,6 +113,8 @@ class Settings(BaseSettings):
     stream_send_timeout: float = Field(10.0, gt=0, allow_inf_nan=False)
     max_saved: int = Field(200, ge=1)
     max_saved_bytes: int = Field(64_000_000, ge=1)
+    # a class (issue 12): students list, read, export and stream only their own sessions
+    private_sessions: bool = False
 
     @classmethod
     def settings_customise_sources(

@@ -1,16 +1,33 @@
-/** History tab: the caller's saved sessions; reopen, compare two, export, delete. */
+/**
+ * History tab: the caller's sessions, told apart by name, W, η, Ĵ source, status and best cost;
+ * rename, reopen, export; compare two (every setting that differs, the cost curves, the outputs
+ * and inputs on one plot); delete with a confirmation and an Undo.
+ *
+ * Undo is a deferred delete: the row disappears at once and the DELETE is sent when the Undo
+ * toast expires (UNDO_MS), or at once when the page goes away (a keepalive request), so the
+ * server keeps no trash.
+ */
 
-import { api } from "../api.js";
+import { api, ApiError } from "../api.js";
 import { $, $$, h, replace, fmt, fmtTime } from "../dom.js";
-import { show, purge, costFigure, downloadPng, color } from "../plots.js";
+import { show, purge, costFigure, channelsFigure, downloadPng, color } from "../plots.js";
 import { store } from "../store.js";
 import { weightVector } from "../defaults.js";
+import { clearErrors, showFieldError } from "../fields.js";
+import { settingDiffs, valueWords, parseTrajectoryCsv, weightsWords } from "../compare.js";
 import { comparisonTable, gainsBlock, baselineName } from "./results.js";
 import { rememberedSession, rememberSession } from "./session.js";
-import { costSummary } from "../summaries.js";
+import { costSummary, channelsSummary } from "../summaries.js";
+
+/** How long a deleted session can be brought back. */
+export const UNDO_MS = 8000;
 
 let onOpen = () => {};
 const errorLine = () => $('[data-action-error="history"]');
+/** Sessions deleted on screen whose DELETE has not been sent yet: id → timer. */
+const pending = new Map();
+/** The ids in the open comparison (empty when none is open). */
+let comparing = [];
 
 export function initHistory({ open }) {
   onOpen = open;
@@ -18,6 +35,8 @@ export function initHistory({ open }) {
   $("[data-compare]").addEventListener("click", compareSelected);
   $("[data-compare-close]").addEventListener("click", closeCompare);
   $('[data-png="compare"]').addEventListener("click", () => downloadPng($('[data-plot="compare"]'), "pidlab-compare", "Episode cost of two sessions"));
+  // Leaving the page sends the deletes still waiting for their Undo to expire.
+  window.addEventListener("pagehide", flushDeletes);
 }
 
 /** A plant spec in words. */
@@ -41,6 +60,16 @@ export function statusBadge(status) {
   return h("span", { class: "badge", dataset: { word: status } }, status);
 }
 
+/** Ĵ source of a listing item in words. */
+export function jacobianWords(source) {
+  if (source === "probe") return "probed by the server";
+  if (source === "given") return "given (typed, pasted or preset)";
+  return "—";
+}
+
+/** What a session is called on the page: its name, else when it was created. */
+export const sessionLabel = (it) => it.name || `session of ${fmtTime(it.created_at)}`;
+
 export async function refreshHistory() {
   errorLine().textContent = "";
   const host = $("[data-history-list]");
@@ -51,80 +80,215 @@ export async function refreshHistory() {
     errorLine().textContent = err.message;
     return;
   }
+  items = items.filter((it) => !pending.has(it.id));
   if (!items.length) {
     replace(host, h("p", { class: "muted" }, "No saved sessions yet. Start learning in the Lab; every session is saved here."));
     updateCompareButton();
     return;
   }
-  const rows = items.map((it) => {
-    const created = fmtTime(it.created_at);
-    const check = h("input", {
-      type: "checkbox",
-      value: it.id,
-      dataset: { compareId: it.id },
-      attrs: { "aria-label": `Compare session of ${created}` },
-      on: { change: updateCompareButton },
-    });
-    return h(
-      "tr",
-      { dataset: { sessionId: it.id } },
-      h("td", {}, check),
-      h(
-        "td",
-        {},
-        h(
-        "div",
-        { class: "row-actions" },
-        h("button", { type: "button", class: "btn tiny", on: { click: () => onOpen(it.id) }, attrs: { "aria-label": `Open session of ${created}` } }, "Open"),
-        h("a", { class: "btn tiny ghost", href: api.exportUrl(it.id, "json"), download: `pidlab-${it.id}.json` }, "JSON"),
-        h("a", { class: "btn tiny ghost", href: api.exportUrl(it.id, "csv"), download: `pidlab-${it.id}.csv` }, "CSV"),
-        h("button", { type: "button", class: "btn tiny danger-ghost", on: { click: (ev) => remove(it.id, ev.currentTarget) }, attrs: { "aria-label": `Delete session of ${created}` } }, "Delete"),
-        ),
-      ),
-      h("td", {}, created),
-      h("td", {}, it.plant_name || plantName(it.plant)),
-      h("td", {}, statusBadge(it.status)),
-      h("td", { class: "num" }, it.n_episodes ?? "—"),
-      h("td", { class: "num" }, fmt(it.best_cost)),
-      h("td", { class: "reason small" }, it.reason || ""),
-    );
-  });
   replace(
     host,
     h(
       "table",
-      { class: "list" },
+      { class: "list history-list" },
       h(
         "thead",
         {},
         h(
           "tr",
           {},
-          ["Compare", "Actions", "Created", "Plant", "Status", "Episodes", "Best cost while learning", "Reason"].map((t) =>
-            h("th", { attrs: { scope: "col" }, class: t === "Episodes" || t.startsWith("Best cost") ? "num" : "" }, t),
+          ["Compare", "Name", "Actions", "Created", "Plant", "W", "η", "Ĵ", "Status", "Episodes", "Best cost while learning"].map((t) =>
+            h("th", { attrs: { scope: "col" }, class: ["Episodes", "η"].includes(t) || t.startsWith("Best cost") ? "num" : "" }, t),
           ),
         ),
       ),
-      h("tbody", {}, rows),
+      h("tbody", {}, items.map(row)),
     ),
   );
   updateCompareButton();
 }
 
-async function remove(id, btn) {
-  btn.disabled = true;
+function row(it) {
+  const label = sessionLabel(it);
+  const check = h("input", {
+    type: "checkbox",
+    value: it.id,
+    dataset: { compareId: it.id },
+    attrs: { "aria-label": `Compare ${label}` },
+    on: { change: updateCompareButton },
+  });
+  const tr = h("tr", { dataset: { sessionId: it.id } });
+  const actions = h("div", { class: "row-actions" });
+  const fillActions = () =>
+    replace(
+      actions,
+      h("button", { type: "button", class: "btn tiny", on: { click: () => onOpen(it.id) }, attrs: { "aria-label": `Open ${label}` } }, "Open"),
+      h("a", { class: "btn tiny ghost", href: api.exportUrl(it.id, "json"), download: `pidlab-${it.id}.json` }, "JSON"),
+      h("a", { class: "btn tiny ghost", href: api.exportUrl(it.id, "csv"), download: `pidlab-${it.id}.csv` }, "CSV"),
+      h("button", {
+        type: "button",
+        class: "btn tiny danger-ghost",
+        attrs: { "aria-label": `Delete ${label}` },
+        on: { click: () => confirmDelete(it, tr, actions, fillActions) },
+      }, "Delete"),
+    );
+  fillActions();
+  tr.append(
+    h("td", {}, check),
+    h("td", { class: "name-cell" }, nameCell(it)),
+    h("td", {}, actions),
+    h("td", {}, fmtTime(it.created_at)),
+    h("td", {}, it.plant_name || plantName(it.plant)),
+    h("td", { class: "small" }, weightsWords(it.weights)),
+    h("td", { class: "num" }, fmt(it.eta)),
+    h("td", { class: "small", dataset: { jhatSource: it.jacobian_source || "" } }, jacobianWords(it.jacobian_source)),
+    h("td", {}, statusBadge(it.status), it.reason ? h("span", { class: "reason small muted", title: it.reason }, ` ${it.reason}`) : null),
+    h("td", { class: "num" }, it.n_episodes ?? "—"),
+    h("td", { class: "num" }, fmt(it.best_cost)),
+  );
+  return tr;
+}
+
+/* ------------------------------------------------------------------ names */
+
+function nameCell(it) {
+  const wrap = h("div", { class: "name-view" });
+  const render = () =>
+    replace(
+      wrap,
+      it.name ? h("span", { class: "session-name", dataset: { sessionName: "" } }, it.name)
+        : h("span", { class: "muted small", dataset: { sessionName: "" } }, "untitled"),
+      h("button", {
+        type: "button",
+        class: "btn tiny ghost",
+        attrs: { "aria-label": `Rename ${sessionLabel(it)}` },
+        on: { click: edit },
+      }, "Rename"),
+    );
+  function edit() {
+    const input = h("input", {
+      type: "text", value: it.name || "", maxLength: 80, autocomplete: "off",
+      attrs: { "aria-label": "Session name", placeholder: "e.g. η = 0.5, no W_I" },
+      dataset: { loc: "name" },
+    });
+    const form = h(
+      "form",
+      { class: "rename-form", attrs: { novalidate: true } },
+      h("div", { class: "field" }, input),
+      h("button", { type: "submit", class: "btn tiny primary" }, "Save"),
+      h("button", { type: "button", class: "btn tiny ghost", on: { click: render } }, "Cancel"),
+    );
+    form.addEventListener("keydown", (ev) => {
+      if (ev.key === "Escape") {
+        ev.preventDefault();
+        render();
+        wrap.querySelector("button").focus();
+      }
+    });
+    form.addEventListener("submit", async (ev) => {
+      ev.preventDefault();
+      clearErrors(form);
+      try {
+        const doc = await api.renameSession(it.id, input.value.trim() || null);
+        it.name = doc.name;
+        render();
+        wrap.querySelector("button").focus();
+      } catch (err) {
+        const fe = err instanceof ApiError ? err.fieldErrors : [];
+        showFieldError(input, fe.length ? fe.map((e) => e.msg).join(" ") : err.message);
+        input.focus();
+      }
+    });
+    replace(wrap, form);
+    input.focus();
+    input.select();
+  }
+  render();
+  return wrap;
+}
+
+/* ------------------------------------------------------------------ delete, undo */
+
+function confirmDelete(it, tr, actions, restore) {
+  const keep = h("button", { type: "button", class: "btn tiny", on: { click: () => { restore(); actions.querySelector("button").focus(); } } }, "Keep");
+  const yes = h("button", {
+    type: "button",
+    class: "btn tiny danger",
+    attrs: { "aria-label": `Yes, delete ${sessionLabel(it)}` },
+    on: { click: () => deleteWithUndo(it, tr, restore) },
+  }, "Yes, delete");
+  replace(actions, h("span", { class: "small", attrs: { role: "alert" } }, "Delete this session?"), yes, keep);
+  actions.addEventListener("keydown", function onKey(ev) {
+    if (ev.key === "Escape") {
+      actions.removeEventListener("keydown", onKey);
+      restore();
+    }
+  });
+  keep.focus();
+}
+
+function deleteWithUndo(it, tr, restore) {
+  const check = tr.querySelector("[data-compare-id]");
+  if (check) check.checked = false;
+  tr.hidden = true;
+  updateCompareButton();
+  const left = leaveComparison(it.id);
+  const timer = setTimeout(() => commitDelete(it.id, toast), UNDO_MS);
+  pending.set(it.id, timer);
+  const toast = showToast(`Deleted “${sessionLabel(it)}”${left ? "; it left the comparison" : ""}.`, () => {
+    clearTimeout(timer);
+    pending.delete(it.id);
+    tr.hidden = false;
+    restore();
+    const btn = tr.querySelector("button");
+    if (btn) btn.focus();
+  });
+}
+
+async function commitDelete(id, toast) {
+  pending.delete(id);
+  if (toast) toast.remove();
   try {
     await api.deleteSession(id);
-    if (rememberedSession() === id) rememberSession(null);
-    const row = btn.closest("tr");
-    if (row) row.remove();
-    if (store.get("session") && store.get("session").id === id) store.set("session", null);
-    await refreshHistory();
   } catch (err) {
-    errorLine().textContent = err.message;
-    btn.disabled = false;
+    if (!(err instanceof ApiError && err.status === 404)) {
+      errorLine().textContent = `The session could not be deleted: ${err.message}`;
+      refreshHistory();
+      return;
+    }
   }
+  if (rememberedSession() === id) rememberSession(null);
+  const shown = store.get("session");
+  if (shown && shown.id === id) store.set("session", null);
+  const tr = document.querySelector(`[data-history-list] tr[data-session-id="${CSS.escape(id)}"]`);
+  if (tr) tr.remove();
+  if (!$$("[data-history-list] tbody tr:not([hidden])").length && !pending.size) refreshHistory();
 }
+
+/** Send every waiting delete now (the page is going away). */
+function flushDeletes() {
+  for (const [id, timer] of pending) {
+    clearTimeout(timer);
+    fetch(`/api/sessions/${encodeURIComponent(id)}`, { method: "DELETE", credentials: "same-origin", keepalive: true }).catch(() => {});
+  }
+  pending.clear();
+}
+
+/** A toast with an Undo button for UNDO_MS; returns its element. */
+export function showToast(text, onUndo) {
+  const host = $("[data-toasts]");
+  const undo = h("button", { type: "button", class: "btn tiny", dataset: { undo: "" } }, "Undo");
+  const el = h("div", { class: "toast", attrs: { role: "status" } }, h("span", {}, text), undo);
+  undo.addEventListener("click", () => {
+    el.remove();
+    onUndo();
+  });
+  host.append(el);
+  setTimeout(() => el.remove(), UNDO_MS);
+  return el;
+}
+
+/* ------------------------------------------------------------------ compare */
 
 function selected() {
   return $$("[data-compare-id]:checked").map((el) => el.value);
@@ -137,25 +301,31 @@ function updateCompareButton() {
   btn.textContent = n === 2 ? "Compare selected" : `Compare selected (${n}/2)`;
 }
 
+const PLOTS = ["compare", "compare-outputs", "compare-inputs"];
+
 async function compareSelected() {
   const ids = selected();
   if (ids.length !== 2) return;
   errorLine().textContent = "";
   let docs;
+  let trajectories;
   try {
-    docs = await Promise.all(ids.map((id) => api.session(id)));
+    [docs, trajectories] = await Promise.all([
+      Promise.all(ids.map((id) => api.session(id))),
+      Promise.all(ids.map((id) => api.trajectoryCsv(id).catch(() => null))),
+    ]);
   } catch (err) {
     errorLine().textContent = err.message;
     return;
   }
+  comparing = ids;
   const panel = $("[data-compare-panel]");
   panel.hidden = false;
-  const plotEl = $('[data-plot="compare"]');
-  purge(plotEl);
+  for (const key of PLOTS) purge($(`[data-plot="${key}"]`));
   const short = (name) => name.replace(/\s*\([^)]*\)\s*$/, "");
-  const names = docs.map((d, i) => `${"AB"[i]}: ${short(plantName(d.plant || (d.request || {}).plant))} · ${d.status}`);
+  const names = docs.map((d, i) => `${"AB"[i]}: ${d.name || short(plantName(d.plant || (d.request || {}).plant))} · ${d.status}`);
   show(
-    plotEl,
+    $('[data-plot="compare"]'),
     costFigure(
       docs.map((d, i) => ({
         name: names[i],
@@ -166,15 +336,60 @@ async function compareSelected() {
       })),
     ),
   );
-  $('[data-summary="compare"]').textContent = docs
-    .map((d, i) => `${names[i]}: ${costSummary(d.episodes || [])}`).join(" ");
-  const body = $("[data-compare-body]");
+  $('[data-summary="compare"]').textContent = docs.map((d, i) => `${names[i]}: ${costSummary(d.episodes || [])}`).join(" ");
   const plantDocs = await Promise.all(docs.map((d) => describeFor(d)));
-  replace(
-    body,
-    docs.map((d, i) => summary(d, names[i], plantDocs[i])),
-  );
+  if (comparing !== ids) return; // closed or replaced meanwhile
+  renderDiffs(docs, names);
+  renderTrajectories(docs, names, plantDocs, trajectories.map(parseTrajectoryCsv));
+  replace($("[data-compare-body]"), docs.map((d, i) => summary(d, names[i], plantDocs[i])));
   panel.scrollIntoView({ behavior: "smooth", block: "start" });
+}
+
+/** Every setting that differs between the two sessions, in the Lab's words. */
+function renderDiffs(docs, names) {
+  const diffs = settingDiffs(docs[0], docs[1]);
+  const host = $("[data-compare-diffs]");
+  if (!diffs.length) {
+    replace(host, h("p", { class: "small", dataset: { noDiffs: "" } }, "Both sessions ran with the same settings."));
+    return;
+  }
+  replace(
+    host,
+    h(
+      "table",
+      { class: "list diffs", dataset: { diffs: "" } },
+      h("caption", {}, `${diffs.length} setting${diffs.length === 1 ? "" : "s"} differ`),
+      h("thead", {}, h("tr", {}, h("th", { attrs: { scope: "col" } }, "Setting"), ...names.map((n) => h("th", { attrs: { scope: "col" } }, n)))),
+      h(
+        "tbody",
+        {},
+        diffs.map((d) => h("tr", { dataset: { setting: d.loc.join(".") } }, h("th", { attrs: { scope: "row" } }, d.label), h("td", {}, valueWords(d.a)), h("td", {}, valueWords(d.b)))),
+      ),
+    ),
+  );
+}
+
+/** Both sessions' best trajectories, outputs on one plot and inputs on another. */
+function renderTrajectories(docs, names, plantDocs, trs) {
+  const note = $("[data-compare-traj-note]");
+  const [pa, pb] = plantDocs;
+  const sameSignals = pa && pb && JSON.stringify(pa.outputs.map((c) => c.name)) === JSON.stringify(pb.outputs.map((c) => c.name)) &&
+    JSON.stringify(pa.inputs.map((c) => c.name)) === JSON.stringify(pb.inputs.map((c) => c.name));
+  const series = (key) => trs.map((tr, i) => (tr ? { name: names[i], t: tr.t, rows: tr[key], color: color(i), dash: i ? "dash" : "solid", shape: key === "u" ? "hv" : "linear" } : null)).filter(Boolean);
+  if (!sameSignals) {
+    note.textContent = "The two sessions control plants with different signals, so their outputs and inputs are not drawn together.";
+    for (const key of ["compare-outputs", "compare-inputs"]) show($(`[data-plot="${key}"]`), channelsFigure([], [], { empty: "Different plants" }));
+    return;
+  }
+  const missing = trs.map((tr, i) => (tr ? null : names[i])).filter(Boolean);
+  note.textContent = "Each session's best episode (solid A, dashed B) on the same scenario axes." +
+    (missing.length ? ` No saved trajectory for ${missing.join(" and ")} (it ran no episode, or is still running).` : "");
+  const ys = series("y");
+  const us = series("u");
+  show($('[data-plot="compare-outputs"]'), channelsFigure(pa.outputs, ys, { empty: "No trajectory to compare" }));
+  show($('[data-plot="compare-inputs"]'), channelsFigure(pa.inputs, us, { empty: "No trajectory to compare" }));
+  $('[data-summary="compare-outputs"]').textContent = channelsSummary(pa.outputs, ys);
+  $('[data-summary="compare-inputs"]').textContent = channelsSummary(pa.inputs, us);
 }
 
 async function describeFor(doc) {
@@ -228,9 +443,22 @@ function scenarioWords(sc, plant) {
   return `${fmt(sc.duration)} ${tu}, control from ${fmt(sc.control_start)} ${tu}; ${dist}${noise}`;
 }
 
+/** A deleted session leaves the comparison: it closes. True when it was in it. */
+export function leaveComparison(id) {
+  if (!comparing.includes(id)) return false;
+  closeCompare();
+  return true;
+}
+
 function closeCompare() {
-  purge($('[data-plot="compare"]'));
-  $('[data-summary="compare"]').textContent = "";
+  comparing = [];
+  for (const key of PLOTS) purge($(`[data-plot="${key}"]`));
+  for (const key of PLOTS) {
+    const s = $(`[data-summary="${key}"]`);
+    if (s) s.textContent = "";
+  }
   replace($("[data-compare-body]"));
+  replace($("[data-compare-diffs]"));
+  $("[data-compare-traj-note]").textContent = "";
   $("[data-compare-panel]").hidden = true;
 }

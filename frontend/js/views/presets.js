@@ -55,7 +55,7 @@ function card(p) {
         attrs: { "aria-describedby": descId, "aria-pressed": "false" },
         on: { click: () => applyPreset(p) },
       },
-      h("span", { class: "preset-title" }, p.title),
+      h("span", { class: "preset-title", id: `preset-title-${p.id}` }, p.title),
       h("span", { class: "preset-kind" }, KIND_WORDS[p.kind] || p.kind),
     ),
     h("p", { class: "preset-desc", id: descId }, p.description),
@@ -67,7 +67,8 @@ function card(p) {
         {
           type: "button",
           class: "btn tiny ghost",
-          attrs: { "aria-label": `Reset: the defaults of the plant of “${p.title}”` },
+          title: "Back to the defaults of this preset's plant",
+          attrs: { "aria-describedby": `preset-title-${p.id}` },
           on: { click: () => resetTo(p) },
         },
         "Reset",

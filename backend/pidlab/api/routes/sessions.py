@@ -6,7 +6,7 @@ import csv
 import io
 from typing import Annotated, Any, Literal
 
-from fastapi import APIRouter, Query
+from fastapi import APIRouter, Query, Request
 from starlette.concurrency import run_in_threadpool
 from starlette.responses import Response
 
@@ -14,11 +14,13 @@ from pidlab.api.deps import CoreDep, CredentialsDep, IdentityDep, ManagerDep
 from pidlab.api.present import iso, owner_names, session_document
 from pidlab.api.problems import Conflict, Forbidden, NotFound
 from pidlab.api.responses import JSONResponse, RawJSONResponse, download
+from pidlab.api.routes.access import clean_name
 from pidlab.api.schemas import (
     Problem,
     SessionCreated,
     SessionDocument,
     SessionListItem,
+    SessionPatch,
     SessionRequest,
 )
 from pidlab.core import jobs
@@ -26,7 +28,9 @@ from pidlab.core.status import SessionStatus
 from pidlab.encoding import dumps
 from pidlab.service.identity import Credentials, Identity
 from pidlab.service.sessions import LiveSession, SessionManager, SessionView
+from pidlab.service.settings import Settings
 from pidlab.service.store import Store
+from pidlab.service.store.sessions import SessionListing
 
 router = APIRouter(prefix="/api/sessions", tags=["sessions"])
 
@@ -39,12 +43,25 @@ def _owner(store: Store, credentials: Credentials, owner: str) -> str:
     return owner_names(store, credentials, [owner])[owner]
 
 
+def private(request: Request) -> bool:
+    """``PIDLAB_PRIVATE_SESSIONS``: students see only their own sessions."""
+    settings: Settings = request.app.state.settings
+    return settings.private_sessions
+
+
+def hidden_from(identity: Identity, owner: str, private_sessions: bool) -> bool:
+    """Is a session of ``owner`` invisible to ``identity``? (private sessions: not theirs)"""
+    return private_sessions and owner != identity.id and not identity.instructor
+
+
 def _document(manager: SessionManager, credentials: Credentials, identity: Identity,
-              session_id: str) -> tuple[SessionView, bytes] | None:
+              session_id: str, private_sessions: bool = False
+              ) -> tuple[SessionView, bytes] | None:
     view = manager.view(session_id)
-    if view is None:
+    if view is None or hidden_from(identity, view.owner, private_sessions):
         return None
     doc = session_document(view, identity, _owner(manager.store, credentials, view.owner))
+    doc["name"] = manager.store.sessions.name(session_id)
     return view, dumps(doc)
 
 
@@ -65,7 +82,13 @@ def _prepare_and_submit(manager: SessionManager, body: SessionRequest, owner: st
 
 def _listing(manager: SessionManager, credentials: Credentials, identity: Identity,
              everyone: bool, limit: int) -> list[dict[str, Any]]:
-    rows = manager.store.sessions.recent(owner=None if everyone else identity.id, limit=limit)
+    rows = manager.store.sessions.listing(owner=None if everyone else identity.id, limit=limit)
+    return list_items(manager, credentials, identity, rows)
+
+
+def list_items(manager: SessionManager, credentials: Credentials, identity: Identity,
+               rows: list[SessionListing]) -> list[dict[str, Any]]:
+    """``GET /api/sessions`` items of ``rows``, live sessions as they are now."""
     names = owner_names(manager.store, credentials, [r.owner for r in rows])
     items = []
     for r in rows:
@@ -86,12 +109,17 @@ def _listing(manager: SessionManager, credentials: Credentials, identity: Identi
             "best_cost": best_cost,
             "owner": names[r.owner],
             "mine": r.owner == identity.id,
+            "name": r.name,
+            "eta": r.eta,
+            "weights": r.weights,
+            "jacobian_source": r.jacobian_source,
         })
     return items
 
 
-@router.get("", response_model=list[SessionListItem])
+@router.get("", response_model=list[SessionListItem], responses={403: {"model": Problem}})
 async def list_sessions(
+    request: Request,
     manager: ManagerDep,
     credentials: CredentialsDep,
     identity: IdentityDep,
@@ -99,16 +127,38 @@ async def list_sessions(
     limit: Annotated[int, Query(ge=1, le=MAX_LISTED)] = 200,
 ) -> Response:
     """Saved sessions, newest first: the caller's, or with ``all=1`` everyone's."""
+    if all and private(request) and not identity.instructor:
+        raise Forbidden("sessions on this server are private: only an instructor may list "
+                        "everyone's (leave out all=1 for your own)")
     items = await run_in_threadpool(_listing, manager, credentials, identity, all, limit)
     return JSONResponse(items)
 
 
 @router.get("/{session_id}", response_model=SessionDocument, responses=_NOT_FOUND)
-async def get_session(session_id: str, manager: ManagerDep, credentials: CredentialsDep,
-                      identity: IdentityDep) -> Response:
+async def get_session(session_id: str, request: Request, manager: ManagerDep,
+                      credentials: CredentialsDep, identity: IdentityDep) -> Response:
     """The session document: episodes so far, best gains, convergence, comparison."""
-    found = await run_in_threadpool(_document, manager, credentials, identity, session_id)
+    found = await run_in_threadpool(_document, manager, credentials, identity, session_id,
+                                    private(request))
     if found is None:
+        raise NotFound(_NO_SUCH)
+    return RawJSONResponse(found[1])
+
+
+@router.patch("/{session_id}", response_model=SessionDocument,
+              responses={**_NOT_FOUND, 403: {"model": Problem}})
+async def rename_session(session_id: str, body: SessionPatch, request: Request,
+                         manager: ManagerDep, credentials: CredentialsDep,
+                         identity: IdentityDep) -> Response:
+    """Name a session (null or empty clears the name); its owner only."""
+    owner = await run_in_threadpool(manager.store.sessions.owner, session_id)
+    if owner is None or hidden_from(identity, owner, private(request)):
+        raise NotFound(_NO_SUCH)
+    if owner != identity.id:
+        raise Forbidden("only the person who started this session may name it")
+    await run_in_threadpool(manager.store.sessions.rename, session_id, clean_name(body.name))
+    found = await run_in_threadpool(_document, manager, credentials, identity, session_id)
+    if found is None:  # deleted meanwhile
         raise NotFound(_NO_SUCH)
     return RawJSONResponse(found[1])
 
@@ -191,13 +241,14 @@ def _signal_names(view: SessionView, trajectory: dict[str, Any]) -> tuple[list[s
 
 
 def _export(manager: SessionManager, credentials: Credentials, identity: Identity,
-            session_id: str, fmt: str, what: str) -> Response:
+            session_id: str, fmt: str, what: str, private_sessions: bool = False) -> Response:
     view = manager.view(session_id)
-    if view is None:
+    if view is None or hidden_from(identity, view.owner, private_sessions):
         raise NotFound(_NO_SUCH)
     stem = f"pidlab-session-{session_id[:8]}"
     if fmt == "json":
         doc = session_document(view, identity, _owner(manager.store, credentials, view.owner))
+        doc["name"] = manager.store.sessions.name(session_id)
         return download(dumps(doc, indent=True), f"{stem}.json", "application/json")
     if what == "episodes":
         return download(episodes_csv(view.document), f"{stem}-episodes.csv",
@@ -226,6 +277,7 @@ def _export(manager: SessionManager, credentials: Credentials, identity: Identit
 )
 async def export_session(
     session_id: str,
+    request: Request,
     manager: ManagerDep,
     credentials: CredentialsDep,
     identity: IdentityDep,
@@ -236,4 +288,4 @@ async def export_session(
 ) -> Response:
     """Download the session: its document (JSON), its episodes or best trajectory (CSV)."""
     return await run_in_threadpool(_export, manager, credentials, identity, session_id, format,
-                                   what)
+                                   what, private(request))

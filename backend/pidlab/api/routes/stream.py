@@ -115,6 +115,11 @@ async def stream(websocket: WebSocket, session_id: str) -> None:
     if not identity.authorized:
         await websocket.close(code=CLOSE_UNAUTHORIZED, reason="this server needs the access code")
         return
+    if settings.private_sessions and not identity.instructor:  # only one's own (issue 12)
+        owner = await run_in_threadpool(manager.store.sessions.owner, session_id)
+        if owner is not None and owner != identity.id:
+            await websocket.close(code=CLOSE_NOT_FOUND, reason="no session with this id")
+            return
     query = websocket.query_params
     paced: paced_stream.Options | None = None
     if "pace" in query or "episode" in query:

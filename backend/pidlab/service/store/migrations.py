@@ -162,6 +162,11 @@ def _grid_jobs(conn: sqlite3.Connection) -> None:
     """)
 
 
+def _session_names(conn: sqlite3.Connection) -> None:
+    """Version 7: a name the student gives a session (``PATCH /api/sessions/{id}``)."""
+    conn.execute("ALTER TABLE sessions ADD COLUMN name TEXT")
+
+
 STEPS: tuple[Step, ...] = (
     Step(1, "initial schema", _initial),
     Step(2, "session setup and progress, no stored document", _setup_and_progress),
@@ -169,6 +174,7 @@ STEPS: tuple[Step, ...] = (
     Step(4, "incremental auto-vacuum", _incremental_vacuum, vacuum=True),
     Step(5, "16 KiB pages", _large_pages, vacuum=True),
     Step(6, "finished grid jobs", _grid_jobs),
+    Step(7, "session names", _session_names),
 )
 LATEST = STEPS[-1].version
 

@@ -80,3 +80,22 @@ class NameRepository:
                     " updated_at = excluded.updated_at",
                     (identity, name, now),
                 )
+
+    def everyone(self) -> list[tuple[str, str, float]]:
+        """Every named identity as (id, name, when the name was set)."""
+        with self._db.read() as conn:
+            return [(str(r["id"]), str(r["name"]), float(r["updated_at"]))
+                    for r in conn.execute("SELECT id, name, updated_at FROM identities")]
+
+    def clear(self, identities: Sequence[str] | None = None) -> int:
+        """Forget the names of ``identities`` (``None``: everyone's); how many were set."""
+        with self._db.write() as conn:
+            if identities is None:
+                return int(conn.execute("DELETE FROM identities").rowcount)
+            n = 0
+            unique = sorted(set(identities))
+            for start in range(0, len(unique), 500):
+                chunk = unique[start : start + 500]
+                marks = ",".join("?" * len(chunk))
+                n += conn.execute(f"DELETE FROM identities WHERE id IN ({marks})", chunk).rowcount
+            return n

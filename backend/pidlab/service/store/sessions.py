@@ -77,6 +77,28 @@ class SessionRow(SessionSummary):
     summary: dict[str, Any]
 
 
+@dataclass(frozen=True)
+class SessionListing(SessionSummary):
+    """A listing row: the summary, the session's name and the settings that tell it apart."""
+
+    name: str | None
+    eta: float | None
+    weights: dict[str, Any] | None
+    jacobian_source: str | None  # "probe" (the server probed) or "given" (in the request)
+
+
+@dataclass(frozen=True)
+class OwnerActivity:
+    """One owner's sessions at a glance (the instructor's class view)."""
+
+    owner: str
+    sessions: int
+    active: int
+    best_cost: float | None
+    last_activity: float
+    newest: float
+
+
 _SUMMARY_COLUMNS = (
     "id, owner, plant, status, reason, created_at, updated_at, n_episodes, best_cost, best_episode"
 )
@@ -252,6 +274,80 @@ class SessionRepository:
                 (*args, limit),
             ).fetchall()
         return [_summary(r) for r in rows]
+
+    # -- a class's view of its sessions: names, settings, one row per owner --------------
+
+    def rename(self, session_id: str, name: str | None) -> bool:
+        """Set (``None``: clear) a session's name; ``False`` if there is no such session."""
+        with self._db.write() as conn:
+            return conn.execute("UPDATE sessions SET name = ? WHERE id = ?",
+                                (name, session_id)).rowcount > 0
+
+    def name(self, session_id: str) -> str | None:
+        """The session's name, or ``None`` (no name, or no session)."""
+        with self._db.read() as conn:
+            row = conn.execute("SELECT name FROM sessions WHERE id = ?", (session_id,)).fetchone()
+        return None if row is None or row["name"] is None else str(row["name"])
+
+    def listing(self, *, owner: str | None, limit: int) -> list[SessionListing]:
+        """:meth:`recent` plus the name and the settings a student tells sessions apart by.
+
+        The settings come out of the stored setup with SQLite's JSON functions, so no
+        setup document is parsed in Python.
+        """
+        where, args = ("WHERE owner = ?", [owner]) if owner is not None else ("", [])
+        with self._db.read() as conn:
+            rows = conn.execute(
+                f"SELECT {_SUMMARY_COLUMNS}, name,"
+                " json_extract(setup, '$.request.eta') AS eta,"
+                " json_extract(setup, '$.request.weights') AS weights,"
+                " json_type(setup, '$.request.jacobian') AS jacobian_type"
+                f" FROM sessions {where} ORDER BY created_at DESC, rowid DESC LIMIT ?",
+                (*args, limit),
+            ).fetchall()
+        out = []
+        for r in rows:
+            weights = r["weights"]
+            out.append(SessionListing(
+                **_summary(r).__dict__,
+                name=r["name"],
+                eta=r["eta"] if isinstance(r["eta"], (int, float)) else None,
+                weights=loads(weights) if isinstance(weights, str) else None,
+                jacobian_source=("given" if r["jacobian_type"] == "array"
+                                 else "probe" if r["jacobian_type"] == "text" else None),
+            ))
+        return out
+
+    def by_owner(self) -> list[OwnerActivity]:
+        """One row per owner with sessions: how many, how many active, best cost, last activity."""
+        with self._db.read() as conn:
+            rows = conn.execute(
+                "SELECT owner, COUNT(*) AS n, MIN(best_cost) AS best,"
+                " MAX(updated_at) AS last, MAX(created_at) AS newest,"
+                " SUM(status IN (?, ?)) AS active FROM sessions GROUP BY owner",
+                (SessionStatus.QUEUED.value, SessionStatus.RUNNING.value),
+            ).fetchall()
+        return [OwnerActivity(owner=str(r["owner"]), sessions=int(r["n"]),
+                              active=int(r["active"] or 0), best_cost=r["best"],
+                              last_activity=float(r["last"]), newest=float(r["newest"]))
+                for r in rows]
+
+    def ids_of(self, owners: Sequence[str]) -> list[str]:
+        """Every session id of these owners."""
+        ids: list[str] = []
+        unique = sorted(set(owners))
+        with self._db.read() as conn:
+            for start in range(0, len(unique), 500):
+                chunk = unique[start : start + 500]
+                marks = ",".join("?" * len(chunk))
+                ids += [str(r["id"]) for r in conn.execute(
+                    f"SELECT id FROM sessions WHERE owner IN ({marks})", chunk)]
+        return ids
+
+    def all_ids(self) -> list[str]:
+        """Every session id."""
+        with self._db.read() as conn:
+            return [str(r["id"]) for r in conn.execute("SELECT id FROM sessions")]
 
     def delete(self, session_id: str) -> bool:
         """Delete a session and its episodes; ``False`` if it did not exist."""
