@@ -318,6 +318,11 @@ async function compareSelected() {
     errorLine().textContent = err.message;
     return;
   }
+  // A is the older session, B the newer (the list shows the newest first)
+  if (String(docs[0].created_at) > String(docs[1].created_at)) {
+    docs.reverse();
+    trajectories.reverse();
+  }
   comparing = ids;
   const panel = $("[data-compare-panel]");
   panel.hidden = false;
