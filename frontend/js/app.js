@@ -5,7 +5,7 @@ import { $, $$ } from "./dom.js";
 import { retheme, livePlots, plotlyArrived } from "./plots.js";
 import { store } from "./store.js";
 import { showNumbersAsRead } from "./fields.js";
-import { ensureAccess, initIdentity } from "./views/access.js";
+import { ensureAccess, initIdentity, initWhose, showWhose } from "./views/access.js";
 import { initPlant, loadPlant, selectSpec, currentSpec } from "./views/plant.js";
 import { initScenario, fillScenario } from "./views/scenario.js";
 import { initProbe, setJacobian } from "./views/probe.js";
@@ -147,6 +147,7 @@ async function openSession(id, { quiet = false } = {}) {
   if (Array.isArray(doc.jacobian || req.jacobian)) setJacobian(doc.jacobian || req.jacobian, "from the saved session");
   fillLearning(req);
   openDocument(doc);
+  showWhose(doc); // a classmate's session says so
 }
 
 /* ------------------------------------------------------------------ start */
@@ -163,6 +164,7 @@ async function main() {
     return;
   }
   initIdentity();
+  initWhose();
   initScenario();
   initProbe();
   initLearning({ onStart: startLearning, onStop: stopLearning });

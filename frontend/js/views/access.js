@@ -86,3 +86,40 @@ export function initIdentity() {
     if ((store.get("me") || {}).access_required !== false) askForCode().then(async () => store.set("me", await api.me()));
   });
 }
+
+/* ------------------------------------------------------------ whose session is on screen */
+
+/** The session document (or `{mine: true}` for one just started) whose owner the Lab names. */
+let onScreen = null;
+
+/** Say whose session the Lab shows (null: none). */
+export function showWhose(doc) {
+  onScreen = doc;
+  const el = $("[data-whose]");
+  if (!el) return;
+  if (!doc) {
+    el.hidden = true;
+    el.textContent = "";
+    delete el.dataset.mine;
+    return;
+  }
+  const me = store.get("me") || {};
+  const named = doc.name ? ` “${doc.name}”` : "";
+  el.hidden = false;
+  el.dataset.mine = String(doc.mine !== false);
+  el.textContent = doc.mine !== false
+    ? `On screen: your session${named} (you are ${me.name || me.label || "this browser"}).`
+    : `On screen: ${doc.owner || "another student"}’s session${named}. You are viewing it; only its owner can stop it.`;
+}
+
+/** Keep the line true as sessions start, end and are reopened (app.js names reopened ones). */
+export function initWhose() {
+  store.on("session", (doc) => {
+    if (doc) showWhose(doc);
+  });
+  store.on("running", (running) => {
+    if (running && !onScreen) showWhose({ mine: true }); // a session just started here
+    else if (!running && !store.get("session")) showWhose(null); // the Lab was emptied
+  });
+  store.on("me", () => showWhose(onScreen));
+}
