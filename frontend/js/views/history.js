@@ -363,7 +363,7 @@ function renderDiffs(docs, names) {
     h(
       "table",
       { class: "list diffs", dataset: { diffs: "" } },
-      h("caption", {}, `${diffs.length} setting${diffs.length === 1 ? "" : "s"} differ`),
+      h("caption", {}, diffs.length === 1 ? "1 setting differs" : `${diffs.length} settings differ`),
       h("thead", {}, h("tr", {}, h("th", { attrs: { scope: "col" } }, "Setting"), ...names.map((n) => h("th", { attrs: { scope: "col" } }, n)))),
       h(
         "tbody",
