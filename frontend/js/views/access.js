@@ -114,12 +114,10 @@ export function showWhose(doc) {
 
 /** Keep the line true as sessions start, end and are reopened (app.js names reopened ones). */
 export function initWhose() {
-  store.on("session", (doc) => {
-    if (doc) showWhose(doc);
-  });
+  // the Lab is emptied (session null) before it shows another session or starts one
+  store.on("session", (doc) => showWhose(doc || null));
   store.on("running", (running) => {
     if (running && !onScreen) showWhose({ mine: true }); // a session just started here
-    else if (!running && !store.get("session")) showWhose(null); // the Lab was emptied
   });
   store.on("me", () => showWhose(onScreen));
 }
