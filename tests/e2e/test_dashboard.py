@@ -258,7 +258,8 @@ def test_history_compares_exports_and_deletes(lab: tuple[Page, Recorder]) -> Non
     assert dl.value.suggested_filename.endswith(".png")
     page.get_by_role("button", name="Close comparison").click()
     rows.first.get_by_role("button", name=re.compile("^Delete")).click()
-    expect(rows).to_have_count(1)
+    rows.first.get_by_role("button", name=re.compile("^Yes, delete")).click()  # it asks first
+    expect(page.locator("[data-history-list] tbody tr:visible")).to_have_count(1)
 
 
 def test_theme_toggle_is_remembered(browser: object, server: object, artifacts: object) -> None:

@@ -97,7 +97,7 @@ export async function refreshHistory() {
         h(
           "tr",
           {},
-          ["Compare", "Name", "Actions", "Created", "Plant", "W", "η", "Ĵ", "Status", "Episodes", "Best cost while learning"].map((t) =>
+          ["Compare", "Actions", "Name", "Created", "Plant", "W", "η", "Ĵ", "Status", "Episodes", "Best cost while learning"].map((t) =>
             h("th", { attrs: { scope: "col" }, class: ["Episodes", "η"].includes(t) || t.startsWith("Best cost") ? "num" : "" }, t),
           ),
         ),
@@ -135,8 +135,8 @@ function row(it) {
   fillActions();
   tr.append(
     h("td", {}, check),
-    h("td", { class: "name-cell" }, nameCell(it)),
     h("td", {}, actions),
+    h("td", { class: "name-cell" }, nameCell(it)),
     h("td", {}, fmtTime(it.created_at)),
     h("td", {}, it.plant_name || plantName(it.plant)),
     h("td", { class: "small" }, weightsWords(it.weights)),
