@@ -15,6 +15,11 @@ from .conftest import new_page, open_lab
 
 pytestmark = pytest.mark.e2e
 
+#: The presets the Lab's form holds completely (issue 12's list, plus the LQR and the probe);
+#: the gradient study's presets also set fields the form has no control for (horizon, gradient).
+LAB_PRESETS = ("paper-learning", "paper-eq40-gains", "paper-eta-too-large", "paper-wave-10deg-diverges",
+               "quadruple-tank-minimum-phase", "quadruple-tank-nonminimum-phase", "paper-lqr",
+               "paper-probe")
 TERMINAL = re.compile("^(converged|max_episodes|stopped|diverged|failed)$")
 EXAMPLES = json.loads((Path(__file__).resolve().parents[2] / "examples" / "presets.json").read_text())
 
@@ -92,7 +97,7 @@ def test_each_preset_fills_the_form_and_start_runs_it(lab: Any) -> None:
     expect(cards).to_have_count(len(presets))
     for preset in presets:
         expect(_card(page, preset).locator(".preset-title")).to_have_text(preset["title"])
-    for preset in presets:
+    for preset in [p for p in presets if p["id"] in LAB_PRESETS]:
         body = preset["body"]
         plant = body["plant"]
         plant_doc = page.request.post("/api/plants/describe", data={"plant": plant}).json()

@@ -147,11 +147,18 @@ function fillProbe(body) {
   if (details) details.open = true;
 }
 
+/** Session fields the Lab's form holds; a preset setting others cannot be run from the form as it is. */
+const FORM_FIELDS = new Set(["plant", "scenario", "weights", "eta", "jacobian", "max_episodes", "initial_gains"]);
+
 function say(p, doc) {
   const el = note();
   const desc = h("span", { class: "preset-desc-full" }, p.description);
   if (p.kind === "session") {
-    replace(el, desc, `Filled from “${p.title}”. Press `, h("strong", {}, "Start learning"), " (step 4) to run it.");
+    const extra = Object.keys(p.body || {}).filter((k) => !FORM_FIELDS.has(k));
+    const caveat = extra.length
+      ? h("span", { class: "muted", dataset: { presetCaveat: "" } }, ` It also sets ${extra.join(", ")}, which the form does not hold: Start runs it without them; \`pidlab run examples/${p.file}\` runs it exactly.`)
+      : null;
+    replace(el, desc, `Filled from “${p.title}”. Press `, h("strong", {}, "Start learning"), " (step 4) to run it.", caveat);
     return;
   }
   const run = h(
