@@ -178,3 +178,41 @@ def test_warmup_runs_one_short_session_per_catalog_plant():
                                     "scenario": {"duration": 30 * dt, "control_start": 0.0}})
         assert len(list(run)) == 1
     jobs.warmup()
+
+
+def _finished(body: dict) -> dict:
+    run = jobs.prepare_session(body)
+    for _ in run:
+        pass
+    return run.outcome()["comparison"]
+
+
+def test_the_baseline_half_of_a_comparison_is_the_baselines_own_run_and_loop():
+    """The baseline's side (kept for sessions of the same plant, scenario, baseline and
+    weights) is what a simulation and an analysis of that baseline give, and each session
+    gets its own copy of it."""
+    from pidlab.core import analysis
+
+    scenario = {"duration": 4.0, "control_start": 1.0}
+    body = {"plant": "catamaran", "jacobian": J_EQ33.tolist(), "max_episodes": 2,
+            "scenario": scenario}
+    first = _finished(body)
+    alone = jobs.run_simulation({"plant": "catamaran", "scenario": scenario})
+    for key, value in alone["metrics"].items():
+        assert first["baseline"][key] == value
+    loop = analysis.analyse_request({"plant": "catamaran", "scenario": scenario})
+    assert first["baseline"]["spectral_radius"] == loop["spectral_radius"]
+    assert first["analysis"]["baseline"]["eigenvalues"] == [
+        {k: row[k] for k in ("z", "abs", "s")} for row in loop["eigenvalues"]]
+    first["baseline"]["iae"][0] = -1.0
+    first["analysis"]["baseline"]["eigenvalues"].clear()
+    again = _finished(body)
+    assert again["baseline"]["iae"] == alone["metrics"]["iae"]
+    assert again["analysis"]["baseline"]["eigenvalues"]
+    wave = {"type": "wave", "amplitude": [2.0, 2.0], "frequency": 0.8, "phase": [0.0, 1.0]}
+    quieter = _finished({**body, "scenario": {**scenario, "disturbance": wave}})
+    assert_allclose(quieter["baseline"]["iae"], 0.4 * np.asarray(alone["metrics"]["iae"]),
+                    rtol=1e-9)  # the linear loop: 2 instead of the default 5
+    none = _finished({**body, "baseline": {"type": "none"}})
+    assert none["baseline_controller"]["type"] == "none"
+    assert none["baseline"]["iae"] != alone["metrics"]["iae"]

@@ -14,7 +14,7 @@ from __future__ import annotations
 import math
 import warnings
 from dataclasses import replace
-from typing import Any
+from typing import Any, NamedTuple
 
 import control
 import numpy as np
@@ -126,10 +126,19 @@ def stability_summary(plant: Plant, u0: np.ndarray, ctrl: Any) -> dict[str, Any]
 
 
 def _quick(plant: Plant, sp: SampledPlant, law: LinearLaw) -> dict[str, Any]:
-    summary = _summary(analyse(plant, sp, law, steps=False, with_margins=False))
-    for key in ("disk_margin_input", "disk_margin_output"):
-        summary.pop(key)
-    return summary
+    """:func:`_summary` of ``analyse(steps=False, with_margins=False)`` without the disk
+    margins, computed from the closed-loop matrix alone (no tables it would drop)."""
+    verdict = _verdict(plant, sp, law, _checked_loop(sp, law).A, rows=False)
+    return {
+        "stable": verdict.stable,
+        "spectral_radius": verdict.rho,
+        "tolerance": TOLERANCE,
+        "verdict": verdict.text,
+        "linearized": sp.linearized,
+        "eigenvalues": verdict.eigenvalues,
+        "margins_note": _uncomputed_margins(verdict.stable)["note"],
+        "notes": verdict.notes,
+    }
 
 
 def _summary(doc: dict[str, Any]) -> dict[str, Any]:
@@ -157,11 +166,11 @@ def _gain(plant: Plant, spec: dict[str, Any]) -> np.ndarray:
 
 
 # -- eigenvalues ---------------------------------------------------------------------------------
-def eigen_table(a: np.ndarray, dt: float) -> list[dict[str, Any]]:
+def eigen_table(a: np.ndarray, dt: float, full: bool = True) -> list[dict[str, Any]]:
     """Eigenvalues z of a discrete closed-loop matrix with s = ln z / Δt, largest |z| first.
 
     s is None for z = 0 (a pure delay: ln 0 is undefined); damping and natural frequency
-    follow from s.
+    follow from s (``full`` False leaves those two out: a session document's short rows).
     """
     rows = []
     for z in sorted(np.linalg.eigvals(a), key=lambda z: (-abs(z), -z.imag)):
@@ -169,14 +178,16 @@ def eigen_table(a: np.ndarray, dt: float) -> list[dict[str, Any]]:
         row: dict[str, Any] = {"z": [float(z.real), float(z.imag)], "abs": float(mag)}
         if mag > 1e-300:
             s = np.log(complex(z)) / dt
-            wn = abs(s)
             row["s"] = [float(s.real), float(s.imag)]
-            row["natural_frequency"] = _num(wn)
-            row["damping"] = _num(-s.real / wn) if wn > 0 else None
+            if full:
+                wn = abs(s)
+                row["natural_frequency"] = _num(wn)
+                row["damping"] = _num(-s.real / wn) if wn > 0 else None
         else:
             row["s"] = None
-            row["natural_frequency"] = None
-            row["damping"] = None
+            if full:
+                row["natural_frequency"] = None
+                row["damping"] = None
         rows.append(row)
     return rows
 
@@ -380,6 +391,52 @@ def margins(sp: SampledPlant, law: LinearLaw, stable: bool) -> tuple[dict[str, A
 
 
 # -- the analysis --------------------------------------------------------------------------------
+class _Verdict(NamedTuple):
+    eigenvalues: list[dict[str, Any]]
+    rho: float
+    stable: bool
+    text: str
+    notes: list[str]
+
+
+def _checked_loop(sp: SampledPlant, law: LinearLaw) -> ClosedLoop:
+    loop = close_loop(sp, law)
+    if not np.isfinite(loop.A).all():
+        raise ParameterError("the closed-loop matrix overflows: the gains or the model are too "
+                             "large to analyse", ("controller",))
+    return loop
+
+
+def _verdict(plant: Plant, sp: SampledPlant, law: LinearLaw, a: np.ndarray,
+             rows: bool = True) -> _Verdict:
+    """Eigenvalues, ρ, ``stable`` and the verdict sentence of the closed-loop matrix ``a``.
+
+    ``rows`` False gives the short eigenvalue rows (z, |z|, s) of a session document.
+    """
+    eig = eigen_table(a, sp.dt, full=rows) if a.size else []
+    rho = float(max((row["abs"] for row in eig), default=0.0))
+    stable = rho < 1.0 - TOLERANCE
+    notes = list(law.notes)
+    if sp.linearized:
+        notes.insert(0, "nonlinear plant: this is the loop of its linearisation at the operating "
+                        f"point u0 = {np.round(sp.u0, 6).tolist()}, valid for small deviations")
+    if stable:
+        text = (f"stable: every closed-loop eigenvalue has |z| < 1 (largest {rho:.6g}; "
+                f"tolerance {TOLERANCE:g})")
+    else:
+        growth = math.log(rho) / sp.dt if rho > 0 else 0.0
+        text = (f"unstable: the largest closed-loop eigenvalue has |z| = {rho:.6g} ≥ 1 − "
+                f"{TOLERANCE:g}; deviations grow by about ×e every "
+                f"{(1 / growth if growth > 0 else math.inf):.3g} {time_unit(plant)}")
+    return _Verdict(eig, rho, bool(stable), text, notes)
+
+
+def _uncomputed_margins(stable: bool) -> dict[str, Any]:
+    return {"input": None, "output": None, "note": (
+        UNSTABLE_MARGINS if not stable else
+        "not computed here: POST /api/analysis with this controller gives them")}
+
+
 def analyse(plant: Plant, sp: SampledPlant, law: LinearLaw, steps: bool = True,
             with_margins: bool = True) -> dict[str, Any]:
     """The closed-loop analysis document of ``law`` on the sampled plant (JSON-ready, finite).
@@ -387,33 +444,14 @@ def analyse(plant: Plant, sp: SampledPlant, law: LinearLaw, steps: bool = True,
     ``steps`` / ``with_margins`` False leave out the step responses / the disk margins and
     S, T (the costly parts), e.g. for a session document; the result then says so.
     """
-    loop = close_loop(sp, law)
-    if not np.isfinite(loop.A).all():
-        raise ParameterError("the closed-loop matrix overflows: the gains or the model are too "
-                             "large to analyse", ("controller",))
-    eig = eigen_table(loop.A, sp.dt) if loop.A.size else []
-    rho = max((row["abs"] for row in eig), default=0.0)
-    stable = rho < 1.0 - TOLERANCE
-    unit = time_unit(plant)
-    notes = list(law.notes)
-    if sp.linearized:
-        notes.insert(0, "nonlinear plant: this is the loop of its linearisation at the operating "
-                        f"point u0 = {np.round(sp.u0, 6).tolist()}, valid for small deviations")
-    if stable:
-        verdict = (f"stable: every closed-loop eigenvalue has |z| < 1 (largest {rho:.6g}; "
-                   f"tolerance {TOLERANCE:g})")
-    else:
-        growth = math.log(rho) / sp.dt if rho > 0 else 0.0
-        verdict = (f"unstable: the largest closed-loop eigenvalue has |z| = {rho:.6g} ≥ 1 − "
-                   f"{TOLERANCE:g}; deviations grow by about ×e every "
-                   f"{(1 / growth if growth > 0 else math.inf):.3g} {unit}")
+    loop = _checked_loop(sp, law)
+    v = _verdict(plant, sp, law, loop.A)
+    stable, rho, unit = v.stable, v.rho, time_unit(plant)
     try:
         if with_margins:
             margin, sens = margins(sp, law, stable)
         else:
-            margin, sens = {"input": None, "output": None, "note": (
-                UNSTABLE_MARGINS if not stable else
-                "not computed here: POST /api/analysis with this controller gives them")}, None
+            margin, sens = _uncomputed_margins(stable), None
     except (np.linalg.LinAlgError, ValueError, ArithmeticError) as exc:
         why = f"margins could not be computed for this loop: {exc}"
         margin, sens = {"input": None, "output": None, "note": why}, None
@@ -433,20 +471,20 @@ def analyse(plant: Plant, sp: SampledPlant, law: LinearLaw, steps: bool = True,
         "closed_loop": {"A": _mat(loop.A), "states": list(loop.states), "order": int(loop.A.shape[0]),
                         "form": ("ξ(t_{n+1}) = A ξ(t_n) + B_r r + B_w w with ξ = (plant state, "
                                  "controller states), deviations from the operating point")},
-        "eigenvalues": eig,
-        "spectral_radius": float(rho),
-        "stable": bool(stable),
+        "eigenvalues": v.eigenvalues,
+        "spectral_radius": rho,
+        "stable": stable,
         "tolerance": TOLERANCE,
         "stability_rule": (f"stable means every eigenvalue z of the sampled closed loop "
                            f"(Δt = {sp.dt:g} {unit}) has |z| < 1 − {TOLERANCE:g}"),
-        "verdict": verdict,
+        "verdict": v.text,
         "continuous": continuous_reference(plant, sp, law),
         "step": step,
         "step_note": step_why,
         "margins": margin,
         "sensitivity": sens,
         "sensitivity_note": None if sens is not None else margin["note"],
-        "notes": notes,
+        "notes": v.notes,
         "time_unit": unit,
         "frequency_unit": f"rad/{unit}",
     }
@@ -481,23 +519,35 @@ def analyse_request(body: dict[str, Any]) -> dict[str, Any]:
     return analyse(plant, sp, law)
 
 
+SESSION_ANALYSIS_MEANING = (
+    "stable: every eigenvalue z of the sampled closed loop has |z| < 1 − "
+    f"{TOLERANCE:g}; the episode guard is reported separately as blew up")
+
+
+def gains_verdict(plant: Plant, sp: SampledPlant, gains: Any) -> dict[str, Any]:
+    """The closed-loop verdict of PID gains (``Gains``) as a session document carries it."""
+    law = replace(pid_law(sp, gains.Kp, gains.Ki, gains.Kd),
+                  design={"Kp": _mat(gains.Kp), "Ki": _mat(gains.Ki), "Kd": _mat(gains.Kd)})
+    return _quick(plant, sp, law)
+
+
+def controller_verdict(plant: Plant, sp: SampledPlant, ctrl: Any) -> dict[str, Any]:
+    """The same verdict of an engine controller (read with :func:`~pidlab.core.loop.engine_law`)."""
+    return _quick(plant, sp, engine_law(sp, ctrl))
+
+
 def session_analysis(plant: Plant, u0: np.ndarray, gains: dict[str, Any],
                      baseline: Any) -> dict[str, Any]:
     """The closed-loop verdicts a finished session carries: one per named PID gain set
     (e.g. ``{"best": Gains, "final": Gains}``) and one for the baseline controller.
 
-    Each is the closed loop's eigenvalues, spectral radius and ``stable`` (a few
-    milliseconds: no margins or step responses, which ``POST /api/analysis`` gives); a
+    Each is the closed loop's eigenvalues, spectral radius and ``stable`` (well under a
+    millisecond: no margins or step responses, which ``POST /api/analysis`` gives); a
     baseline the engine runs as its own form (PID, LQR) is read with
     :func:`~pidlab.core.loop.engine_law`.
     """
     sp = sampled_plant(plant, u0)
-    out: dict[str, Any] = {}
-    for name, g in gains.items():
-        law = replace(pid_law(sp, g.Kp, g.Ki, g.Kd),
-                      design={"Kp": _mat(g.Kp), "Ki": _mat(g.Ki), "Kd": _mat(g.Kd)})
-        out[name] = _quick(plant, sp, law)
-    out["baseline"] = _quick(plant, sp, engine_law(sp, baseline))
-    out["meaning"] = ("stable: every eigenvalue z of the sampled closed loop has |z| < 1 − "
-                      f"{TOLERANCE:g}; the episode guard is reported separately as blew up")
+    out: dict[str, Any] = {name: gains_verdict(plant, sp, g) for name, g in gains.items()}
+    out["baseline"] = controller_verdict(plant, sp, baseline)
+    out["meaning"] = SESSION_ANALYSIS_MEANING
     return out

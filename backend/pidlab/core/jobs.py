@@ -8,13 +8,16 @@ or the plain dict of docs/api.md, validated here with the same model; every erro
 
 from __future__ import annotations
 
+import copy
 import threading
-from collections.abc import Iterator
+from collections import OrderedDict
+from collections.abc import Callable, Iterator
 from dataclasses import replace
 from typing import Any
 
 import numpy as np
 
+from pidlab import encoding
 from pidlab.contract.limits import MAX_SESSION_SAMPLES
 from pidlab.contract.messages import validate
 from pidlab.contract.plants import PlantSpec
@@ -30,6 +33,7 @@ from pidlab.core.controllers import Controller, checked_controller
 from pidlab.core.controllers.pid import Pid
 from pidlab.core.errors import ParameterError, PidlabError
 from pidlab.core.learning import FRAME_POINTS
+from pidlab.core.loop import SampledPlant, sampled_plant
 from pidlab.core.metrics import metrics
 from pidlab.core.plants import catalog as plants
 from pidlab.core.plants.base import Plant
@@ -283,35 +287,79 @@ class SessionRun:
         return self.summary()
 
     def _compare(self) -> dict[str, Any]:
+        sp = sampled_plant(self.plant, self.scenario.u0)
         best = self.learner.best_gains()
-        pid = Pid.of(self.plant, best)
-        loops = analysis.session_analysis(self.plant, self.scenario.u0,
-                                          {"best": best, "final": self.learner.gains},
-                                          self.baseline)
-        out: dict[str, Any] = {}
-        for name, ctrl, loop in (("pid", pid, loops["best"]),
-                                 ("baseline", self.baseline, loops["baseline"])):
-            if name == "baseline":
-                traj = self.baseline_trajectory()
-            else:
-                conv = verdicts.episode_conventions(ctrl, self.conventions)
-                traj = self._fixed_best = simulate(
-                    self.plant, self.scenario, ctrl, self.law,
-                    integral_start=conv["integral_start"], derivative=conv["derivative"])
-            out[name] = _trajectory_metrics(self.plant, traj)
-            # the run itself at display resolution (the stream's start and end frames)
-            out[name]["trajectory"] = traj.to_dict(FRAME_POINTS)
-            out[name]["cost"] = traj.cost if np.isfinite(traj.cost) else None
-            # stable: the closed loop's eigenvalues (core.analysis); the episode guard is
-            # reported apart, as blew up with its reason
-            out[name]["stable"] = loop["stable"]
-            out[name]["spectral_radius"] = loop["spectral_radius"]
-            out[name]["blew_up"] = traj.diverged
-            out[name]["blew_up_reason"] = traj.reason or None
-        out["baseline_controller"] = self.baseline.to_dict()
-        out["analysis"] = loops
-        out.update(verdicts.comparison_labels(self))
+        loops: dict[str, Any] = {name: analysis.gains_verdict(self.plant, sp, g)
+                 for name, g in (("best", best), ("final", self.learner.gains))}
+        pid_ctrl = Pid.of(self.plant, best)
+        conv = verdicts.episode_conventions(pid_ctrl, self.conventions)
+        self._fixed_best = simulate(self.plant, self.scenario, pid_ctrl, self.law,
+                                    integral_start=conv["integral_start"],
+                                    derivative=conv["derivative"])
+        pid = self._compared(self._fixed_best, loops["best"])
+        baseline, loops["baseline"] = _BASELINES.get(self._baseline_key(),
+                                                     lambda: self._baseline_half(sp))
+        loops["meaning"] = analysis.SESSION_ANALYSIS_MEANING
+        return {"pid": pid, "baseline": baseline,
+                "baseline_controller": self.baseline.to_dict(), "analysis": loops,
+                **verdicts.comparison_labels(self)}
+
+    def _compared(self, traj: Trajectory, loop: dict[str, Any]) -> dict[str, Any]:
+        """One side of the comparison: a run with fixed gains (no learning), its loop's verdict."""
+        out = _trajectory_metrics(self.plant, traj)
+        # the run itself at display resolution (the stream's start and end frames)
+        out["trajectory"] = traj.to_dict(FRAME_POINTS)
+        out["cost"] = traj.cost if np.isfinite(traj.cost) else None
+        # stable: the closed loop's eigenvalues (core.analysis); the episode guard is
+        # reported apart, as blew up with its reason
+        out["stable"] = loop["stable"]
+        out["spectral_radius"] = loop["spectral_radius"]
+        out["blew_up"] = traj.diverged
+        out["blew_up_reason"] = traj.reason or None
         return out
+
+    def _baseline_half(self, sp: SampledPlant) -> tuple[dict[str, Any], dict[str, Any]]:
+        loop = analysis.controller_verdict(self.plant, sp, self.baseline)
+        return self._compared(self.baseline_trajectory(), loop), loop
+
+    def _baseline_key(self) -> str:
+        """What the baseline's run and verdict depend on: the request less what only the
+        learning reads (nothing learned enters them), with Ĵ itself when it was probed."""
+        learning_only = ("max_episodes", "tolerance", "patience", "initial_gains",
+                         "measure_boundary")
+        kept = {k: v for k, v in self.request.items() if k not in learning_only}
+        return encoding.dumps({**kept, "jacobian": self.jacobian}).decode()
+
+
+class _BaselineCache:
+    """The last few baselines' half of a comparison, by :meth:`SessionRun._baseline_key`.
+
+    A class runs the same default session many times; its baseline (the plant's reference
+    LQR on the default scenario) gives the same run and the same verdict each time. A hit
+    returns a copy, so a caller may change what it gets.
+    """
+
+    def __init__(self, size: int = 32) -> None:
+        self._size = size
+        self._items: OrderedDict[str, tuple[dict[str, Any], dict[str, Any]]] = OrderedDict()
+        self._lock = threading.Lock()
+
+    def get(self, key: str, make: Callable[[], tuple[dict[str, Any], dict[str, Any]]]
+            ) -> tuple[dict[str, Any], dict[str, Any]]:
+        with self._lock:
+            found = self._items.get(key)
+            if found is not None:
+                self._items.move_to_end(key)
+        if found is None:
+            found = make()
+            with self._lock:
+                self._items[key] = found
+                while len(self._items) > self._size:
+                    self._items.popitem(last=False)
+        return copy.deepcopy(found)
+
+
+_BASELINES = _BaselineCache()
 
 
 def prepare_session(body: SessionRequest | Body) -> SessionRun:

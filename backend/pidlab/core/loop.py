@@ -144,8 +144,8 @@ def pid_law(sp: SampledPlant, Kp: np.ndarray, Ki: np.ndarray, Kd: np.ndarray,
     """
     dt, q = sp.dt, sp.q
     eye = np.eye(q)
-    keep_i = [i for i in range(q) if np.any(Ki[:, i])]
-    keep_d = [i for i in range(q) if np.any(Kd[:, i])]
+    keep_i = np.flatnonzero(np.any(Ki, axis=0)).tolist()  # the outputs whose column is not zero
+    keep_d = np.flatnonzero(np.any(Kd, axis=0)).tolist()
     s_i, s_d = eye[keep_i], eye[keep_d]  # selectors (m_i, q), (m_d, q)
     mi, md = len(keep_i), len(keep_d)
     m = mi + md
@@ -231,7 +231,11 @@ def close_loop(sp: SampledPlant, law: LinearLaw) -> ClosedLoop:
     phi, gam, h = sp.Phi, sp.Gamma, sp.H
     n, m, p = sp.n, law.A_c.shape[0], sp.p
     feed_x = law.D_y @ h - law.K_x  # (p, n): u's dependence on x
-    a = np.block([[phi + gam @ feed_x, gam @ law.C_c], [law.B_y @ h, law.A_c]])
+    a = np.empty((n + m, n + m))  # [[Φ + Γ feed_x, Γ C_c], [B_y H, A_c]]
+    a[:n, :n] = phi + gam @ feed_x
+    a[:n, n:] = gam @ law.C_c
+    a[n:, :n] = law.B_y @ h
+    a[n:, n:] = law.A_c
     b_r = np.vstack([gam @ law.D_r, law.B_r])
     b_w = np.vstack([gam, np.zeros((m, p))])
     b_v = np.vstack([gam @ law.D_y, law.B_y])
