@@ -4,12 +4,14 @@ from __future__ import annotations
 
 import json
 from dataclasses import dataclass
-from typing import Any, Literal
+from typing import Literal
 
 from starlette.datastructures import Headers, MutableHeaders
 from starlette.requests import cookie_parser
+from starlette.responses import Response
 from starlette.types import ASGIApp, Message, Receive, Scope, Send
 
+from pidlab.api import errors
 from pidlab.api.problems import retry_after_header
 from pidlab.api.security import (
     HostCheck,
@@ -18,7 +20,6 @@ from pidlab.api.security import (
     parse_networks,
     security_headers,
 )
-from pidlab.encoding import dumps
 from pidlab.service.identity import (
     ACCESS_HEADER,
     ID_COOKIE,
@@ -176,21 +177,27 @@ class Gate:
             retry_after_header(wait))
 
 
-async def _send_json(send: Send, status: int, content: Any,
-                     headers: dict[str, str] | None = None) -> None:
-    body = dumps(content)
-    # The gate answers before the app reads the request body, so the connection is closed
-    # after the answer (said in the header, not left for the client to find out on its
-    # next request as a reset).
-    raw = [(b"content-type", b"application/json"), (b"content-length", str(len(body)).encode()),
-           (b"connection", b"close")]
-    raw += [(k.lower().encode(), v.encode()) for k, v in (headers or {}).items()]
-    await send({"type": "http.response.start", "status": status, "headers": raw})
-    await send({"type": "http.response.body", "body": body})
+async def _answer(scope: Scope, send: Send, response: Response) -> None:
+    """Send a refusal rendered by :mod:`pidlab.api.errors` (the routes' bodies, exactly).
+
+    The gate answers before the app reads the request body, so the connection is closed
+    after the answer (said in the header, not left for the client to find out on its
+    next request as a reset).
+    """
+    response.headers["connection"] = "close"
+    await response(scope, _nothing_to_receive, send)
 
 
-async def _refuse(send: Send, refusal: Refusal) -> None:
-    await _send_json(send, refusal.status, {"detail": refusal.detail}, refusal.headers)
+async def _nothing_to_receive() -> Message:
+    return {"type": "http.disconnect"}
+
+
+async def _refuse(scope: Scope, send: Send, refusal: Refusal) -> None:
+    await _answer(scope, send, errors.problem(refusal.status, refusal.detail, refusal.headers))
+
+
+def _not_json(msg: str, kind: str) -> Response:
+    return errors.located([{"loc": ["body"], "msg": msg, "type": kind}])
 
 
 def _json_problem(body: bytes) -> str | None:
@@ -255,29 +262,28 @@ class GateMiddleware:
 
         send = send_with_headers
         if not self.gate.hosts.allowed(host):
-            await _send_json(send, 400, {"detail": (
+            await _answer(scope, send, errors.problem(400, (
                 "This server does not answer to that host name; its administrator can add "
-                "it to PIDLAB_ALLOWED_HOSTS.")})
+                "it to PIDLAB_ALLOWED_HOSTS.")))
             return
         is_api = path == "/api" or path.startswith("/api/")
         verdict = cross_site(scope["method"], headers, self.settings.allowed_origins)
         if is_api and verdict == "cross-site":
-            await _send_json(send, 403, {"detail": (
+            await _answer(scope, send, errors.problem(403, (
                 "Cross-site request refused: send it from the pidlab page itself, "
-                "or with Content-Type: application/json.")})
+                "or with Content-Type: application/json.")))
             return
         if is_api and verdict == "not-json":
-            await _send_json(send, 422, {"detail": [{
-                "loc": ["body"], "type": "model_attributes_type",
-                "msg": "the body must be a JSON object, sent with Content-Type: application/json",
-            }]})
+            await _answer(scope, send, _not_json(
+                "the body must be a JSON object, sent with Content-Type: application/json",
+                "model_attributes_type"))
             return
         mint: Mint = "no"
         if is_api:
             mint = "try" if path in UNLIMITED_PATHS else "yes"
         found = self.gate.identify(scope, mint=mint)
         if isinstance(found, Refusal):
-            await _refuse(send, found)
+            await _refuse(scope, send, found)
             return
         identity, cookie = found
         scope[IDENTITY_SCOPE_KEY] = identity
@@ -287,13 +293,13 @@ class GateMiddleware:
         if is_api and path not in UNLIMITED_PATHS:
             refusal = self.gate.rate_refusal(identity, path)
             if refusal is not None:
-                await _refuse(send, refusal)
+                await _refuse(scope, send, refusal)
                 return
 
         if is_api and path not in OPEN_PATHS and not identity.authorized:
-            await _send_json(send, 401, {"detail": (
+            await _answer(scope, send, errors.problem(401, (
                 "This server needs the access code: send it to POST /api/access "
-                "(or in an X-Access-Code header).")})
+                "(or in an X-Access-Code header).")))
             return
 
         if is_api and scope["method"] in _BODY_METHODS:
@@ -304,8 +310,7 @@ class GateMiddleware:
             if body and (ctype == "application/json" or ctype.endswith("+json")):
                 problem = _json_problem(body)
                 if problem is not None:
-                    await _send_json(send, 422, {"detail": [
-                        {"loc": ["body"], "msg": problem, "type": "json_invalid"}]})
+                    await _answer(scope, send, _not_json(problem, "json_invalid"))
                     return
             receive = _replay(body, receive)
         await self.app(scope, receive, send)
@@ -325,17 +330,16 @@ class GateMiddleware:
     async def _read_body(self, scope: Scope, receive: Receive, send: Send) -> bytes | None:
         """The whole body, or ``None`` after answering 413 (or when the client left)."""
         limit = self.settings.max_body_bytes
-        too_big = {"detail": (
-            f"The request body is too large: at most {limit} bytes "
-            f"({limit / 2**20:g} MiB) are accepted.")}
+        too_big = (f"The request body is too large: at most {limit} bytes "
+                   f"({limit / 2**20:g} MiB) are accepted.")
         declared = Headers(scope=scope).get("content-length")
         if declared is not None:
             try:
                 if int(declared) > limit:
-                    await _send_json(send, 413, too_big)
+                    await _answer(scope, send, errors.problem(413, too_big))
                     return None
             except ValueError:
-                await _send_json(send, 400, {"detail": "Content-Length is not a number."})
+                await _answer(scope, send, errors.problem(400, "Content-Length is not a number."))
                 return None
         chunks: list[bytes] = []
         size = 0
@@ -346,7 +350,7 @@ class GateMiddleware:
             chunk = message.get("body", b"")
             size += len(chunk)
             if size > limit:
-                await _send_json(send, 413, too_big)
+                await _answer(scope, send, errors.problem(413, too_big))
                 return None
             chunks.append(chunk)
             if not message.get("more_body", False):
