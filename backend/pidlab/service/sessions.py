@@ -6,17 +6,23 @@ whenever a place frees, the scheduler picks what starts next and the manager giv
 a :class:`concurrent.futures.ThreadPoolExecutor`. Numba kernels release the GIL, so the
 workers run in parallel and the event loop stays responsive.
 
+Each episode's frame is encoded, kept and (when due) committed on one writer thread, while
+the session's worker runs the next episode; the worker waits for its writes before it
+records the session's end, so the end is still committed after every episode.
+
 Locks: the manager's lock guards only in-memory structures and is never held across a
 database write (the event loop takes it, for ``/api/health`` and the stream). Each live
 session's own lock is held while that session is written, so a delete cannot race a
-write; only worker threads take it.
+write; only worker and writer threads take it.
 """
 
 from __future__ import annotations
 
 import logging
 import threading
-from concurrent.futures import ThreadPoolExecutor
+from collections import deque
+from collections.abc import Callable
+from concurrent.futures import Future, ThreadPoolExecutor
 from dataclasses import dataclass, field
 from typing import Any, Protocol
 
@@ -165,6 +171,9 @@ class SessionManager:
         self._scheduler = FairScheduler(settings.max_running, light_cost, clock.monotonic)
         self._executor = ThreadPoolExecutor(max_workers=settings.max_running + 1,
                                             thread_name_prefix="pidlab-session")
+        # frames are encoded and episodes written here, while the session's worker runs
+        # its next episode (the kernel releases the GIL): one thread, so in order
+        self._writer = ThreadPoolExecutor(max_workers=1, thread_name_prefix="pidlab-writer")
         self._closing = False
         self._mean_seconds = 2.0
         self.recovered = store.sessions.recover_interrupted(
@@ -342,26 +351,17 @@ class SessionManager:
             if s.closed:
                 return
             s.state = SessionState(SessionStatus.RUNNING, None, self._clock.time())
-            self.store.sessions.save(s.id, updated_at=s.state.updated_at,
-                                     status=SessionStatus.RUNNING)
+        writes = _Writes(self._writer)
         try:
+            writes.add(self._save_running, s)
             for record in s.run:
-                episode = record.to_dict()
-                frame = dumps(record.to_frame()).decode()
-                summary = s.run.summary()
-                with s.lock:
-                    if s.closed:
-                        s.run.stop()
-                        continue
-                    s.state.updated_at = self._clock.time()
-                    if s.buffer.add(episode, frame, summary):
-                        self._flush(s)
-                    committed = s.buffer.n_committed
-                s.hub.publish(frame)
-                s.hub.persisted(committed)
+                writes.add(self._record, s, record, s.run.summary())
+            writes.add(self._flush_pending, s)  # overlaps the comparison computed next
             status, reason = SessionStatus(s.run.status), s.run.reason
             summary = s.run.outcome()
+            writes.wait()
         except Exception as exc:
+            writes.wait_quietly()  # nothing of this session is written after its end
             log.exception("session %s failed", s.id[:8])
             status, reason, summary = SessionStatus.FAILED, f"internal error: {exc!r}", \
                 s.buffer.summary
@@ -373,6 +373,36 @@ class SessionManager:
             log.exception("session %s: no best trajectory", s.id[:8])
             trajectory = None
         self._finish(s, status, reason, summary, trajectory)
+
+    # -- on the writer thread --------------------------------------------------------
+    def _save_running(self, s: LiveSession) -> None:
+        with s.lock:
+            if not s.closed:
+                self.store.sessions.save(s.id, updated_at=s.state.updated_at,
+                                         status=SessionStatus.RUNNING)
+
+    def _record(self, s: LiveSession, record: Any, summary: dict[str, Any]) -> None:
+        """Encode one episode's frame, keep it, commit when due, then publish it."""
+        episode = record.to_dict()
+        frame = dumps(record.to_frame()).decode()
+        with s.lock:
+            if s.closed:
+                s.run.stop()
+                return
+            s.state.updated_at = self._clock.time()
+            if s.buffer.add(episode, frame, summary):
+                self._flush(s)
+            committed = s.buffer.n_committed
+        s.hub.publish(frame)
+        s.hub.persisted(committed)
+
+    def _flush_pending(self, s: LiveSession) -> None:
+        """The episodes are over (the status changes next): commit what is buffered."""
+        with s.lock:
+            if not s.closed and s.buffer.n_committed < len(s.buffer.episodes):
+                self._flush(s)
+            committed = s.buffer.n_committed
+        s.hub.persisted(committed)
 
     def _flush(self, s: LiveSession) -> None:
         """Commit the buffered episodes and the progress (caller holds ``s.lock``)."""
@@ -439,6 +469,37 @@ class SessionManager:
                              s.buffer.summary, None)
         # a worker still inside one long episode finishes it and writes nothing more
         self._executor.shutdown(wait=False, cancel_futures=True)
+        self._writer.shutdown(wait=False)
+
+
+class _Writes:
+    """A session's jobs on the writer thread: at most ``depth`` outstanding, so a writer
+    that falls behind (a slow disk) holds the session back instead of its episodes
+    piling up in memory."""
+
+    def __init__(self, writer: ThreadPoolExecutor, depth: int = 4) -> None:
+        self._writer = writer
+        self._depth = depth
+        self._jobs: deque[Future[None]] = deque()
+
+    def add(self, fn: Callable[..., None], *args: Any) -> None:
+        while len(self._jobs) >= self._depth:
+            self._jobs.popleft().result()
+        self._jobs.append(self._writer.submit(fn, *args))
+
+    def wait(self) -> None:
+        """Wait for every job; raise what the first failing one raised."""
+        while self._jobs:
+            self._jobs.popleft().result()
+
+    def wait_quietly(self) -> None:
+        """Wait for every job, whatever they raise (the session is failing already)."""
+        while self._jobs:
+            job = self._jobs.popleft()
+            try:
+                job.result()
+            except Exception:  # deliberate: the first error is the one reported
+                log.debug("a later write of a failing session failed too", exc_info=True)
 
 
 def _live_view(s: LiveSession, position: int | None) -> SessionView:
