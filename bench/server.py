@@ -7,7 +7,9 @@ throw-away data dir, times ``POST /api/sessions {"plant": "catamaran"}`` until
 numpy loop) in the same run, and prints the ratio (goal: at least 20×). It also times the
 same session run in-process by the core alone (``jobs.prepare_session`` → episodes →
 ``outcome()``, what the server's worker does minus the service) and prints server / core
-(issue 8's goal: at most 2×). Nothing is asserted.
+(issue 8's goal: at most 2×). On Linux it also prints the CPU time the server process
+spends per session beside the core's own, which a loaded machine disturbs less than the
+wall-clock times. Nothing is asserted.
 """
 
 from __future__ import annotations
@@ -130,6 +132,15 @@ def time_session_stream(client: httpx.Client, ws_base: str, body: dict[str, obje
     raise RuntimeError("the stream closed without an end frame")
 
 
+def process_cpu(pid: int) -> float | None:
+    """CPU seconds (user + system) process ``pid`` has used so far; ``None`` off Linux."""
+    try:
+        fields = Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()
+    except OSError:
+        return None
+    return (int(fields[11]) + int(fields[12])) / os.sysconf("SC_CLK_TCK")
+
+
 def time_core_session(body: dict[str, object]) -> float:
     """Seconds the core alone takes for the session, in this process (no server)."""
     if str(REPO / "backend") not in sys.path:
@@ -153,10 +164,14 @@ def main() -> None:
     learning = load_learning_bench()
     with running_server(PIDLAB_RATE="1000") as server, httpx.Client(base_url=server.url) as client:
         warm = time_session(client, body)  # first one: kernel load, probe, caches
+        cpu_start = process_cpu(server.proc.pid)
         server_times = [time_session(client, body) for _ in range(args.repeats)]
+        cpu_end = process_cpu(server.proc.pid)
         stream_times = [time_session_stream(client, server.ws, body) for _ in range(args.repeats)]
     time_core_session(body)  # warm-up: kernel load in this process
+    own_start = time.process_time()
     core_times = [time_core_session(body) for _ in range(args.repeats)]
+    own_cpu = (time.process_time() - own_start) / args.repeats
     numpy_times = []
     for _ in range(max(3, args.repeats // 2)):
         start = time.perf_counter()
@@ -173,6 +188,10 @@ def main() -> None:
     print(f"ratio numpy / server: {t_numpy / t_server:.1f}x (goal >= 20x)")
     print(f"ratio server / core:  {t_server / t_core:.2f}x polling GET every 5 ms, "
           f"{t_stream / t_core:.2f}x by the stream (goal <= 2x)")
+    if cpu_start is not None and cpu_end is not None:
+        server_cpu = (cpu_end - cpu_start) / args.repeats
+        print(f"CPU per session: server process {server_cpu * 1e3:.1f} ms (polled), core "
+              f"{own_cpu * 1e3:.1f} ms; ratio {server_cpu / own_cpu:.2f}x")
 
 
 if __name__ == "__main__":
