@@ -474,10 +474,11 @@ class SessionManager:
 
 class _Writes:
     """A session's jobs on the writer thread: at most ``depth`` outstanding, so a writer
-    that falls behind (a slow disk) holds the session back instead of its episodes
-    piling up in memory."""
+    that falls far behind (a slow disk) holds the session back instead of its episodes
+    piling up in memory. The depth is large enough that a worker does not wait on the
+    writer's every wake-up (on a busy machine each one costs a scheduler slice)."""
 
-    def __init__(self, writer: ThreadPoolExecutor, depth: int = 4) -> None:
+    def __init__(self, writer: ThreadPoolExecutor, depth: int = 64) -> None:
         self._writer = writer
         self._depth = depth
         self._jobs: deque[Future[None]] = deque()
