@@ -19,7 +19,7 @@ from pidlab.core.errors import ParameterError
 from pidlab.core.plants.base import Plant
 from pidlab.core.scenario import Scenario
 from pidlab.core.shapes import vector
-from pidlab.core.simulate import simulate
+from pidlab.core.simulate import Trajectory, simulate
 
 #: "auto" horizon: a response counts once it exceeds this many standard deviations of the
 #: difference of two noisy samples (√2·σ for measurement noise σ).
@@ -222,6 +222,22 @@ def _auto_horizon(y: np.ndarray, k_pulse: np.ndarray, p: int, window: int, floor
     return h
 
 
+def _open_loop(plant: Plant, plan: ProbePlan, duration: float, inputs: np.ndarray) -> Trajectory:
+    """The plant run open loop from the plan's operating point, ``inputs`` (N, p) added to u0."""
+    q = plant.n_outputs
+    scenario = Scenario(
+        duration=duration, control_start=duration, x0=plant.probe_initial_state(plan.u0),
+        u0=plan.u0, reference=np.zeros(q), disturbance=Pulses(inputs),
+        noise_std=plan.noise_std if plan.noise_std is not None else np.zeros(q),
+        seed=plan.seed, dt=plant.dt,
+    )
+    traj = simulate(plant, scenario, make_controller(plant, {"type": "none"}))
+    if traj.diverged:
+        raise ParameterError(f"the probe experiment blew up: {traj.reason}; use smaller delta_u",
+                             ("delta_u",))
+    return traj
+
+
 def run_probe(plant: Plant, plan: ProbePlan) -> ProbeResult:
     """Run the experiment open loop and estimate Ĵ (eq. 32, or least squares over repeats),
     or the Markov parameters (``method: "impulse"``)."""
@@ -237,16 +253,7 @@ def run_probe(plant: Plant, plan: ProbePlan) -> ProbeResult:
     k_pulse = np.rint(pulse_times / dt).astype(int)
     signs = np.where((np.arange(n_pulses) // p) % 2 == 0, 1.0, -1.0)
     pulses[k_pulse, np.arange(n_pulses) % p] = signs * plan.delta_u[np.arange(n_pulses) % p]
-    scenario = Scenario(
-        duration=duration, control_start=duration, x0=plant.probe_initial_state(plan.u0),
-        u0=plan.u0, reference=np.zeros(q), disturbance=Pulses(pulses),
-        noise_std=plan.noise_std if plan.noise_std is not None else np.zeros(q),
-        seed=plan.seed, dt=dt,
-    )
-    traj = simulate(plant, scenario, make_controller(plant, {"type": "none"}))
-    if traj.diverged:
-        raise ParameterError(f"the probe experiment blew up: {traj.reason}; use smaller delta_u",
-                             ("delta_u",))
+    traj = _open_loop(plant, plan, duration, pulses)
     y = traj.y
     # A response at the level of rounding error says nothing about the plant.
     floor = 1e-9 * max(1.0, float(np.abs(y).max()))
@@ -328,16 +335,7 @@ def _run_impulse(plant: Plant, plan: ProbePlan) -> ProbeResult:
     excitation = np.zeros((n_samples, p))
     signs = rng.integers(0, 2, size=(n_samples - 1 - k_start, p)) * 2.0 - 1.0
     excitation[k_start:n_samples - 1] = signs * plan.delta_u
-    scenario = Scenario(
-        duration=duration, control_start=duration, x0=plant.probe_initial_state(plan.u0),
-        u0=plan.u0, reference=np.zeros(q), disturbance=Pulses(excitation),
-        noise_std=plan.noise_std if plan.noise_std is not None else np.zeros(q),
-        seed=plan.seed, dt=dt,
-    )
-    traj = simulate(plant, scenario, make_controller(plant, {"type": "none"}))
-    if traj.diverged:
-        raise ParameterError(f"the probe experiment blew up: {traj.reason}; use smaller delta_u",
-                             ("delta_u",))
+    traj = _open_loop(plant, plan, duration, excitation)
     y = traj.y
     rows = np.arange(k_start, n_samples)
     x = impulse_regressors(traj.u - plan.u0, rows, L)
