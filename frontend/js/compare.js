@@ -19,7 +19,7 @@ export function flatten(obj, loc = []) {
   return out;
 }
 
-/** A plant as an object, so "catamaran" and {"id": "catamaran"} compare equal. */
+/** A plant as an object, so a catalog id and {"id": <that id>} compare equal. */
 const plantObject = (p) => (typeof p === "string" ? { id: p } : p);
 
 /** The request a session ran with (every default filled in), the plant as an object. */

@@ -144,7 +144,7 @@ export function comparisonTable(comparison, plant, names = ["Learned PID", "LQR"
   return h(
     "div",
     { dataset: { comparisonBlock: "" } },
-    table,
+    h("div", { class: "table-wrap" }, table), // scrolls sideways on a phone, not the page
     warn.map((text) => h("p", { class: "field-error", dataset: { comparisonWarning: "" } }, text)),
     words,
   );

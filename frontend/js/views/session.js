@@ -423,6 +423,10 @@ function finish(v) {
   if (v.stream) v.stream.close();
   v.stream = null;
   const doc = s.document();
+  // whose it is, from the document it was opened with: a classmate's stays theirs on screen
+  for (const key of ["mine", "owner", "name"]) {
+    if (v.opened && v.opened[key] !== undefined && doc[key] === undefined) doc[key] = v.opened[key];
+  }
   store.set("session", doc);
   renderStatus(v);
   renderResults(v, doc);
@@ -489,6 +493,7 @@ export function openDocument(doc) {
   const v = cur;
   const s = v.session;
   v.notMine = doc.mine === false;
+  v.opened = doc;
   rememberSession(doc.id);
   s.open(doc);
   renderStatus(v);
