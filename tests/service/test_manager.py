@@ -174,3 +174,19 @@ def test_shutdown_ends_queued_and_running(store: Store, clock: FakeClock) -> Non
     assert rows[q.id].status == "stopped" and "before" in rows[q.id].reason  # type: ignore[union-attr,operator]
     with pytest.raises(LimitExceeded, match="shutting down"):
         m.submit(FakeRun(), owner="carol")
+
+
+def test_an_impulse_gradient_session_is_priced_by_its_taps() -> None:
+    """The impulse-response gradient sums L delayed regressors per sample: its price (and so
+    its place in the queue and the caps) is L times the one-step session on the same plant."""
+    from pidlab.core import jobs
+    from pidlab.service.sessions import session_cost
+
+    body = {"plant": "catamaran", "max_episodes": 3}
+    one_step = jobs.prepare_session(body)
+    impulse = jobs.prepare_session({**body, "gradient": {"type": "impulse", "L": 12}})
+    horizon = jobs.prepare_session({**body, "horizon": 2})
+    plant, scenario = one_step.plant, one_step.scenario
+    assert session_cost(one_step) == plant.n_states * scenario.n_samples * 3
+    assert session_cost(impulse) == 12 * session_cost(one_step)
+    assert session_cost(horizon) == session_cost(one_step)  # one lag: one regressor

@@ -69,11 +69,20 @@ class SessionRunLike(Protocol):
 
 
 def session_cost(run: Any) -> float:
-    """``states × samples per episode × episodes``: the kernel's work, up to a constant."""
+    """``states × samples per episode × episodes × taps``: the kernel's work, up to a constant.
+
+    ``taps`` is the number of delayed regressors the learning law sums over (1 for the paper's
+    one-step law and a single horizon, L for the impulse-response gradient): each costs about
+    one plant step per sample, so an L = 200 session is priced, queued and capped as 200 times
+    the one-step session it would otherwise look like.
+    """
     states = int(getattr(getattr(run, "plant", None), "n_states", 1) or 1)
     samples = int(getattr(getattr(run, "scenario", None), "n_samples", 1) or 1)
     episodes = int(run.request.get("max_episodes", 1) or 1)
-    return float(states * samples * episodes)
+    plan = getattr(run, "gradient", None)
+    taps = plan.taps() if plan is not None else None
+    n_taps = max(1, len(taps[0])) if taps is not None else 1
+    return float(states * samples * episodes * n_taps)
 
 
 def plant_label(run: Any) -> dict[str, Any]:
