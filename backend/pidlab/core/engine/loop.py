@@ -22,18 +22,8 @@ from typing import Any
 import numpy as np
 from numba import njit
 
-from pidlab.core.engine.arguments import (
-    ControlLaw,
-    Conventions,
-    DelayedLearning,
-    EpisodeStatus,
-    Learning,
-    Limits,
-    PlantArrays,
-    Record,
-    Signals,
-    WorkingGains,
-)
+from pidlab.core.engine import arguments as kinds
+from pidlab.core.engine.arguments import Conventions, DelayedLearning, EpisodeStatus
 from pidlab.core.engine.dynamics import advance, step_source
 from pidlab.core.engine.equations import (
     actuate,
@@ -197,14 +187,14 @@ def compiled_loop(kind: type, conventions: Conventions = _DEFAULT, delayed: bool
 
 
 def run_episode(
-    plant: PlantArrays,
-    signals: Signals,
-    law: ControlLaw,
-    learning: Learning | DelayedLearning,
+    plant: kinds.PlantArrays,
+    signals: kinds.Signals,
+    law: kinds.ControlLaw,
+    learning: kinds.Learning | DelayedLearning,
     conventions: Conventions,
-    limits: Limits,
-    gains: WorkingGains,
-    record: Record,
+    limits: kinds.Limits,
+    gains: kinds.WorkingGains,
+    record: kinds.Record,
 ) -> tuple[EpisodeStatus, int, float]:
     """Run one episode; with ``learning.enabled`` update ``gains`` in place (eqs. 27-31, or
     the delayed-regressor law when ``learning`` is a :class:`DelayedLearning`).
