@@ -73,3 +73,23 @@ def test_horizon_beyond_the_window_is_refused():
         jobs.run_probe({"plant": SS, **FROM_REST, "horizon": 601})
     assert info.value.loc == ("horizon",)
     assert "window of 600 samples" in info.value.msg
+
+
+def test_auto_horizon_allows_for_the_previous_pulses_tail():
+    # 60 min apart the response to input 0's pulse is still decaying (τ up to 21 min) when
+    # input 1 is pulsed: without noise, a tail change far above rounding precedes the
+    # response by its dead time; the horizon is still the dead time + 1.
+    res = jobs.run_probe({"plant": WOOD_BERRY, "u0": [0.0, 0.0], "delta_u": [1.0, 1.0],
+                          "settle_time": 0.0, "spacing": 60.0, "horizon": "auto"})
+    assert np.array_equal(np.asarray(res["horizon"]), np.asarray(WOOD_BERRY["delay"], int) + 1)
+
+
+def test_one_step_probe_of_a_dead_time_plant_says_so():
+    with pytest.raises(PidlabError) as info:
+        jobs.run_probe({"plant": WOOD_BERRY, "u0": [0.0, 0.0], "delta_u": [1.0, 1.0],
+                        "settle_time": 0.0, "spacing": 100.0})
+    assert info.value.loc == ("horizon",)
+    # Input 0's first response is y_D's, dead time 1 min: sample 2.
+    assert info.value.msg.startswith("input 0 reaches no output within one sample: it has a "
+                                     "dead time (its first response is 2 samples")
+    assert 'horizon "auto"' in info.value.msg

@@ -204,18 +204,39 @@ def markov_parameters(plant: Plant, u0: np.ndarray, L: int) -> np.ndarray:
     return out
 
 
+#: "auto" horizon: samples before a pulse from which the previous pulses' tail's slope is
+#: fitted, and the factor by which its linear change is allowed for (a decaying tail changes
+#: by at most its current slope per sample; the factor covers tails of several modes).
+TAIL_FIT = 10
+TAIL_FACTOR = 2.0
+
+
 def _auto_horizon(y: np.ndarray, k_pulse: np.ndarray, p: int, window: int, floor: np.ndarray
                   ) -> np.ndarray:
-    """Per pair (i, j), the first sample 1..window after input j's first pulse at which
-    output i departs from its pre-pulse value by more than ``floor[i]``; a pair that never
-    does takes its input's earliest horizon (1 if no output of that input responds)."""
+    """Per pair (i, j), the first sample m = 1..window after input j's first pulse at which
+    output i departs from its pre-pulse value by more than ``floor[i]`` plus what the earlier
+    pulses' tail can contribute by then, ``TAIL_FACTOR · m · |slope|`` (the slope fitted by
+    least squares over the ``TAIL_FIT`` samples up to the pulse: the tail of a decaying
+    response changes by at most its current slope per sample). A pair that never departs
+    takes its input's earliest horizon (1 if no output of that input responds).
+
+    A heuristic for the tail: exact for one decaying exponential, with a factor 2 margin
+    for sums of them; an oscillating tail can still be read as a response."""
     q = y.shape[1]
     h = np.zeros((q, p), dtype=int)
+    m = np.arange(1, window + 1)[:, None]
     for j in range(p):
         k = int(k_pulse[j])
+        n = min(TAIL_FIT, k + 1)
+        if n >= 2:
+            s = np.arange(n) - (n - 1) / 2.0
+            slope = np.abs(s @ y[k - n + 1:k + 1]) / float(s @ s)  # (q,)
+        else:
+            slope = np.zeros(q)
         dev = np.abs(y[k + 1:k + window + 1] - y[k])  # (window, q)
+        limit = floor[None, :] + TAIL_FACTOR * m[:dev.shape[0]] * slope[None, :]
         for i in range(q):
-            above = np.nonzero(dev[:, i] > floor[i])[0]
+            above = np.nonzero(dev[:, i] > limit[:, i])[0]
             h[i, j] = int(above[0]) + 1 if above.size else 0
         found = h[:, j][h[:, j] > 0]
         h[h[:, j] == 0, j] = int(found.min()) if found.size else 1
@@ -274,8 +295,19 @@ def run_probe(plant: Plant, plan: ProbePlan) -> ProbeResult:
         dy = y[rows, np.arange(q)[None, :]] - y[k_pulse][:, :]
     du = pulses[k_pulse]  # (n_pulses, p)
     within = "within the horizon" if _multi(plan.horizon) else "within one sample"
+    window = int(round(plan.spacing / dt))
     for j in range(p):
         if np.abs(dy[j::p]).max() < floor:
+            k = int(k_pulse[j])
+            later = np.abs(y[k + 1:k + window + 1] - y[k]).max(axis=0) > floor
+            if later.any():
+                lag = int(np.nonzero((np.abs(y[k + 1:k + window + 1] - y[k]) > floor)
+                                     .any(axis=1))[0][0]) + 1
+                raise ParameterError(
+                    f"input {j} reaches no output {within}: it has a dead time (its first "
+                    f"response is {lag} samples after the pulse), so this Jacobian is zero "
+                    "and gives no gradient; use horizon \"auto\" (or a horizon of at least "
+                    f"{lag}), or method \"impulse\"", ("horizon",))
             raise ParameterError(
                 f"delta_u[{j}] is too small: the outputs' response to it is lost in rounding "
                 "error (or input " f"{j} does not reach any output {within})",
