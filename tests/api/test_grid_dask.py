@@ -107,3 +107,19 @@ def test_pidlab_run_sweep_uses_the_named_cluster(dask_cluster: DaskProcesses,
     assert doc["status"] == "finished" and doc["done"] == 4
     assert doc["rows"] == serial_rows(sweep.plan(spec))
     assert lines and lines[-1].startswith("finished")
+
+
+def _profiler_enabled() -> object:
+    import dask
+
+    return dask.config.get("distributed.worker.profile.enabled")
+
+
+def test_embedded_workers_run_without_dasks_profiler() -> None:
+    # worker_env() turns off the 10 ms stack sampler the embedded cluster's dashboard-less
+    # workers would otherwise pay for (bench/sweep.py measures the difference).
+    cluster = Cluster(n_workers=1)
+    try:
+        assert list(cluster.client().run(_profiler_enabled).values()) == [False]
+    finally:
+        cluster.close()

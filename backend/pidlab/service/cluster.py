@@ -37,12 +37,20 @@ TASKS_PER_WORKER = 8
 MAX_BATCH = 25
 
 
+#: Dask's statistical profiler samples every worker thread's stack every 10 ms while a
+#: task runs (for the dashboard's profile page, which pidlab does not serve); on the paper
+#: sweep it cost about a tenth of the workers' CPU (bench/sweep.py: 1 worker +10.3 % CPU
+#: over the serial loop with it, +7.6 % without; 2 workers 78 % → 82 % efficient).
+WORKER_CONFIG = {"DASK_DISTRIBUTED__WORKER__PROFILE__ENABLED": "False"}
+
+
 def worker_env() -> dict[str, str]:
-    """Environment for worker processes: this pidlab importable first (as on the server)."""
+    """Environment for worker processes: this pidlab importable first (as on the server),
+    and :data:`WORKER_CONFIG` (set the same on the workers of a cluster of your own)."""
     backend = str(Path(pidlab.__file__).resolve().parents[1])
     path = os.environ.get("PYTHONPATH")
     parts = [backend] + ([p for p in path.split(os.pathsep) if p and p != backend] if path else [])
-    return {"PYTHONPATH": os.pathsep.join(parts)}
+    return {"PYTHONPATH": os.pathsep.join(parts), **WORKER_CONFIG}
 
 
 def batch_size(n_units: int, n_workers: int, max_batch: int = MAX_BATCH) -> int:
@@ -98,6 +106,7 @@ class Cluster:
             return self._client
 
     def _start(self) -> Client:
+        import dask
         from distributed import Client, LocalCluster
 
         if self.address:
@@ -106,10 +115,13 @@ class Cluster:
         else:
             n = self.n_workers_wanted or os.cpu_count() or 1
             log.info("starting a local Dask cluster of %d worker processes", n)
-            self._cluster = LocalCluster(
-                n_workers=n, threads_per_worker=1, processes=True, dashboard_address=None,
-                host="127.0.0.1", env=worker_env(), silence_logs=logging.WARNING,
-            )
+            # A nanny hands its worker this process's Dask config (which outranks the
+            # worker's environment), so the profiler is turned off here too.
+            with dask.config.set({"distributed.worker.profile.enabled": False}):
+                self._cluster = LocalCluster(
+                    n_workers=n, threads_per_worker=1, processes=True, dashboard_address=None,
+                    host="127.0.0.1", env=worker_env(), silence_logs=logging.WARNING,
+                )
             client = Client(self._cluster, set_as_default=False)
             try:
                 client.run(_warm)
