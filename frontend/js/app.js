@@ -144,10 +144,21 @@ async function openSession(id, { quiet = false } = {}) {
   reset();
   await selectSpec(spec);
   if (req.scenario) fillScenario(req.scenario);
-  if (Array.isArray(doc.jacobian || req.jacobian)) setJacobian(doc.jacobian || req.jacobian, "from the saved session");
+  if (Array.isArray(doc.jacobian || req.jacobian)) setJacobian(doc.jacobian || req.jacobian, "from the saved session", savedGradient(doc));
   fillLearning(req);
   openDocument(doc);
   showWhose(doc); // a classmate's session says so
+}
+
+/** The probe-card gradient of a saved session (its document's `gradient`), so that running it
+ * again learns with the same horizon or Markov parameters; null for the one-step Ĵ. */
+function savedGradient(doc) {
+  const g = doc.gradient;
+  if (!g) return null;
+  if (g.type === "impulse" && Array.isArray(g.markov)) return { kind: "impulse", markov: g.markov };
+  const hor = g.horizon;
+  if (Array.isArray(hor) && hor.flat().some((hh) => hh !== 1)) return { kind: "horizon", horizon: hor };
+  return null;
 }
 
 /* ------------------------------------------------------------------ start */

@@ -52,6 +52,7 @@ export class LabSession extends EventTarget {
     this.request = null;
     this.jacobian = null;
     this.probe = null;
+    this.gradient = null;
     this.convergence = null;
     this.maxEpisodes = maxEpisodes;
     /** [{index, cost, gains}] in index order */
@@ -156,6 +157,7 @@ export class LabSession extends EventTarget {
         this.request = frame.request || this.request;
         this.jacobian = frame.jacobian ?? null;
         this.probe = frame.probe ?? null;
+        this.gradient = frame.gradient ?? null;
         this.convergence = frame.convergence ?? null;
         this.maxEpisodes = frame.max_episodes ?? this.maxEpisodes;
         if (frame.plant && !this.plant) this.plant = frame.plant;
@@ -249,6 +251,7 @@ export class LabSession extends EventTarget {
       request: this.request,
       jacobian: this.jacobian,
       probe: this.probe,
+      gradient: this.gradient,
       convergence: this.convergence,
       plant: this.request ? this.request.plant : null,
       ...(this.result || {}),

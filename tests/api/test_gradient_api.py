@@ -61,3 +61,22 @@ def test_a_horizon_session_document_says_its_gradient(client: httpx.Client) -> N
     assert doc["gradient"]["horizon"] == [[2, 2], [2, 2]]
     assert "h = 2" in doc["gradient"]["label"]
     assert doc["request"]["horizon"] == 2 and doc["request"]["gradient"] == {"type": "jacobian"}
+
+
+def test_the_listing_says_each_sessions_gradient(client: httpx.Client) -> None:
+    jac = [[8.3e-05, 6.3e-05], [-2.9e-04, 3.69e-04]]
+    bodies = {
+        "one-step": {"jacobian": jac},
+        "horizon h = 3": {"jacobian": jac, "horizon": 3},
+        "horizon h = 1…2": {"jacobian": jac, "horizon": [[1, 2], [2, 1]]},
+        "impulse, L = 12": {"probe": {"method": "impulse", "L": 12}, "eta": 0.001},
+    }
+    ids = {}
+    for words, extra in bodies.items():
+        r = client.post("/api/sessions", json={"plant": "catamaran", "max_episodes": 1, **extra})
+        assert r.status_code == 201, r.text
+        ids[r.json()["id"]] = words
+    for sid in ids:
+        wait_until_done(client, sid)
+    listed = {it["id"]: it["gradient"] for it in client.get("/api/sessions").json()}
+    assert {sid: listed[sid] for sid in ids} == ids

@@ -102,7 +102,9 @@ def test_start_frame_baseline_is_the_baseline_run(server: LiveServer) -> None:
     startf = frames[0]
     assert startf["type"] == "start" and startf["id"] == sid
     req = startf["request"]
-    assert req == wait_until_done(client, sid)["request"]
+    doc = wait_until_done(client, sid)
+    assert req == doc["request"]
+    assert startf["gradient"] == doc["gradient"] and startf["gradient"]["label"]
     sim = client.post("/api/simulations", json={"plant": req["plant"], "scenario": req["scenario"],
                                                 "controller": req["baseline"]}).json()
     base = startf["baseline"]

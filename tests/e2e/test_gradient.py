@@ -79,3 +79,29 @@ def test_impulse_probe_plots_markov_parameters_and_drives_the_session(lab: tuple
     cells.first.fill("0.0001")
     expect(note).to_contain_text("one-step")
     assert rec.console_errors == [] and rec.page_errors == []
+
+
+def test_a_reopened_session_keeps_its_gradient(lab: tuple[Page, Recorder]) -> None:
+    # A per-pair horizon session, started as this page's identity, then opened from History:
+    # the learning card names its gradient, the results say it, the row lists it, and running
+    # it again sends the same horizon (before, the reopened form fell back to one-step).
+    page, rec = lab
+    jac = [[8.3e-05, 6.3e-05], [-2.9e-04, 3.69e-04]]
+    r = page.request.post("/api/sessions", data={"plant": "catamaran", "max_episodes": 2,
+                                                 "jacobian": jac, "horizon": [[1, 2], [2, 1]]})
+    assert r.status == 201, r.text()
+    sid = r.json()["id"]
+    for _ in range(600):
+        if TERMINAL.match(page.request.get(f"/api/sessions/{sid}").json()["status"]):
+            break
+        page.wait_for_timeout(100)
+    page.get_by_role("tab", name="History").click()
+    row = page.locator(f'[data-history-list] tr[data-session-id="{sid}"]')
+    expect(row.locator("[data-gradient]")).to_have_text(" · horizon h = 1…2")
+    row.get_by_role("button", name="Open").click()
+    expect(page.locator("[data-gradient-note]")).to_contain_text("h per pair 1…2")
+    expect(page.locator('[data-words="gradient"]')).to_contain_text("horizon Jacobian Ĵ_h (h per pair 1…2)")
+    body = _session_body(page, 2)
+    assert body["horizon"] == [[1, 2], [2, 1]]
+    assert body["jacobian"] == jac
+    assert rec.console_errors == [] and rec.page_errors == []

@@ -63,7 +63,7 @@ def test_rows_tell_sessions_apart_and_a_name_sticks(browser: Any, server: Any) -
     expect(a).to_contain_text(f"P ({w['W_P'][0]:g}, {w['W_P'][1]:g})")
     expect(b).to_contain_text("P (10, 500) · I (0, 0) · D (10, 1)")
     expect(b.locator("td.num").first).to_have_text("0.5")
-    expect(a.locator("[data-jhat-source]")).to_have_text("probed by the server")
+    expect(a.locator("[data-jhat-source]")).to_have_text("probed by the server · one-step")
     expect(b.locator("[data-jhat-source]")).to_contain_text("given")
     expect(a.locator(".badge")).to_have_text(probed["status"])
     best = min(e["cost"] for e in given["episodes"])

@@ -202,7 +202,8 @@ def _start_frame(session_id: str, status: str, pace: Pace, plant: Any, summary: 
         "type": "start", "id": session_id, "status": status, "pace": pace.text,
         "frame_points": FRAME_POINTS, "plant": plant, "request": summary.get("request"),
         "jacobian": summary.get("jacobian"), "probe": summary.get("probe"),
-        "convergence": convergence, "max_episodes": max_episodes, "baseline": baseline,
+        "gradient": summary.get("gradient"), "convergence": convergence,
+        "max_episodes": max_episodes, "baseline": baseline,
     }).decode()
 
 

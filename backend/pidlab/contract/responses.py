@@ -207,6 +207,9 @@ class SessionListItem(_Response):
     weights: dict[str, Any] | None = Field(None, description="W_P, W_I, W_D as requested")
     jacobian_source: Literal["probe", "given"] | None = Field(
         None, description="probe: the server ran the Jacobian experiment; given: Ĵ was sent")
+    gradient: str | None = Field(
+        None, description="the gradient the learner used: 'one-step', 'horizon h = 2…8' "
+                          "(the range of the per-pair horizons) or 'impulse, L = 40'")
 
 
 class ClassStudent(_Response):

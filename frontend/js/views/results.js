@@ -78,9 +78,10 @@ export function warnings(comparison, names) {
 /**
  * The comparison table. `comparison`: {pid, baseline} metrics and the words of the session
  * (labels, evaluated, cost_definition, information, learning, notes); `plant`: the plant document.
- * `names`: column titles when the comparison has no labels, default ["Learned PID", baseline name].
+ * `names`: column titles when the comparison has no labels, default ["Learned PID", baseline name];
+ * `gradient`: the session document's gradient ({label}), said beside the information rows.
  */
-export function comparisonTable(comparison, plant, names = ["Learned PID", "LQR"]) {
+export function comparisonTable(comparison, plant, names = ["Learned PID", "LQR"], gradient = null) {
   names = comparisonNames(comparison, names);
   const marks = marksAllowed(comparison);
   const tu = timeUnit(plant);
@@ -139,7 +140,7 @@ export function comparisonTable(comparison, plant, names = ["Learned PID", "LQR"
     );
   }
   table.append(body);
-  const words = comparisonWords(comparison, names);
+  const words = comparisonWords(comparison, names, gradient);
   const warn = warnings(comparison, names);
   return h(
     "div",
@@ -151,8 +152,9 @@ export function comparisonTable(comparison, plant, names = ["Learned PID", "LQR"
 }
 
 /** What the table evaluates, which cost, which information each side used, the conventions. */
-function comparisonWords(comparison, names) {
+function comparisonWords(comparison, names, gradient) {
   const rows = [];
+  if (gradient && gradient.label) rows.push(["Gradient", gradient.label, "gradient"]);
   const ev = comparison.evaluated || {};
   const info = comparison.information || {};
   if (ev.pid) rows.push([`${names[0]}`, ev.pid, "evaluated-pid"]);

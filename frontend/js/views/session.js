@@ -454,7 +454,7 @@ function renderResults(v, doc) {
   const note = $("[data-results-note]");
   if (doc.comparison) {
     const req = doc.request || {};
-    replace($("[data-comparison]"), comparisonTable(doc.comparison, plant, ["Learned PID", baselineName(req.baseline)]));
+    replace($("[data-comparison]"), comparisonTable(doc.comparison, plant, ["Learned PID", baselineName(req.baseline)], doc.gradient));
     note.textContent = "The PID's gains against the baseline on the same scenario, each held fixed. Lower is better for every metric.";
   } else {
     replace($("[data-comparison]"), h("p", { class: "muted" }, TERMINAL.has(doc.status) ? "No comparison for this session (no episode completed)." : ""));

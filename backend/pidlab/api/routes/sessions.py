@@ -113,6 +113,7 @@ def list_items(manager: SessionManager, credentials: Credentials, identity: Iden
             "eta": r.eta,
             "weights": r.weights,
             "jacobian_source": r.jacobian_source,
+            "gradient": r.gradient,
         })
     return items
 

@@ -29,6 +29,18 @@ def split_summary(summary: dict[str, Any]) -> tuple[dict[str, Any], dict[str, An
     return setup, progress
 
 
+def gradient_words(kind: Any, L: Any, horizon: Any) -> str | None:
+    """The gradient a stored setup used, in a few words (the listing's ``gradient``)."""
+    if kind == "impulse" and isinstance(L, int):
+        return f"impulse, L = {L}"
+    if kind != "jacobian" or not isinstance(horizon, str):
+        return None
+    hs = sorted({int(h) for row in loads(horizon) for h in row})
+    if hs == [1]:
+        return "one-step"
+    return f"horizon h = {hs[0]}" if len(hs) == 1 else f"horizon h = {hs[0]}…{hs[-1]}"
+
+
 def _text(obj: Any) -> str:
     return dumps(obj).decode()
 
@@ -85,6 +97,7 @@ class SessionListing(SessionSummary):
     eta: float | None
     weights: dict[str, Any] | None
     jacobian_source: str | None  # "probe" (the server probed) or "given" (in the request)
+    gradient: str | None  # "one-step", "horizon h = …" or "impulse, L = …" (gradient_words)
 
 
 @dataclass(frozen=True)
@@ -301,7 +314,10 @@ class SessionRepository:
                 f"SELECT {_SUMMARY_COLUMNS}, name,"
                 " json_extract(setup, '$.request.eta') AS eta,"
                 " json_extract(setup, '$.request.weights') AS weights,"
-                " json_type(setup, '$.request.jacobian') AS jacobian_type"
+                " json_type(setup, '$.request.jacobian') AS jacobian_type,"
+                " json_extract(setup, '$.gradient.type') AS gradient_type,"
+                " json_extract(setup, '$.gradient.L') AS gradient_L,"
+                " json_extract(setup, '$.gradient.horizon') AS gradient_horizon"
                 f" FROM sessions {where} ORDER BY created_at DESC, rowid DESC LIMIT ?",
                 (*args, limit),
             ).fetchall()
@@ -315,6 +331,8 @@ class SessionRepository:
                 weights=loads(weights) if isinstance(weights, str) else None,
                 jacobian_source=("given" if r["jacobian_type"] == "array"
                                  else "probe" if r["jacobian_type"] == "text" else None),
+                gradient=gradient_words(r["gradient_type"], r["gradient_L"],
+                                        r["gradient_horizon"]),
             ))
         return out
 
