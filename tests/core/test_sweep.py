@@ -54,6 +54,7 @@ def test_points_equal_individual_sessions_bit_for_bit() -> None:
             assert np.array_equal(np.array(row["gains"][k]), np.asarray(out["gains"][k]))
         assert row["iae"] == list(out["comparison"]["pid"]["iae"])
         assert row["max_abs_u"] == list(out["comparison"]["pid"]["max_abs_u"])
+        assert row["stable"] == out["comparison"]["pid"]["stable"]
         assert row["diverged_at"] == (ref["n"] + 1 if ref["status"] == "diverged" else None)
 
 

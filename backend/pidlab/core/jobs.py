@@ -286,17 +286,31 @@ class SessionRun:
                 self._outcome = outcome
         return self.summary()
 
-    def _compare(self) -> dict[str, Any]:
-        sp = sampled_plant(self.plant, self.scenario.u0)
+    def learned_side(self) -> dict[str, Any]:
+        """The comparison's ``pid`` half alone: the best gains' fixed run and loop verdict
+        (what a sweep row reports; no baseline, no second verdict, no words). Call after
+        the episodes; equal to ``outcome()["comparison"]["pid"]``."""
+        with self._lock:
+            if self._outcome is not None:
+                return dict(self._outcome["comparison"]["pid"])
+            return self._pid_half(sampled_plant(self.plant, self.scenario.u0))[0]
+
+    def _pid_half(self, sp: SampledPlant) -> tuple[dict[str, Any], dict[str, Any]]:
+        """(the comparison's pid side, the best gains' loop verdict); keeps the fixed run."""
         best = self.learner.best_gains()
-        loops: dict[str, Any] = {name: analysis.gains_verdict(self.plant, sp, g)
-                 for name, g in (("best", best), ("final", self.learner.gains))}
+        loop = analysis.gains_verdict(self.plant, sp, best)
         pid_ctrl = Pid.of(self.plant, best)
         conv = verdicts.episode_conventions(pid_ctrl, self.conventions)
         self._fixed_best = simulate(self.plant, self.scenario, pid_ctrl, self.law,
                                     integral_start=conv["integral_start"],
                                     derivative=conv["derivative"])
-        pid = self._compared(self._fixed_best, loops["best"])
+        return self._compared(self._fixed_best, loop), loop
+
+    def _compare(self) -> dict[str, Any]:
+        sp = sampled_plant(self.plant, self.scenario.u0)
+        pid, best_loop = self._pid_half(sp)
+        loops: dict[str, Any] = {
+            "best": best_loop, "final": analysis.gains_verdict(self.plant, sp, self.learner.gains)}
         baseline, loops["baseline"] = _BASELINES.get(self._baseline_key(),
                                                      lambda: self._baseline_half(sp))
         loops["meaning"] = analysis.SESSION_ANALYSIS_MEANING

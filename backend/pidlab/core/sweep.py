@@ -303,22 +303,24 @@ def run_point(body: dict[str, Any]) -> dict[str, Any]:
     n = 0
     for _ in run:
         n += 1
-    out = run.outcome()
-    pid = (out.get("comparison") or {}).get("pid") or {}
+    # the learned side only: a row reports no baseline (run.outcome() would also design,
+    # run and judge it, about a sixth of a point's time)
+    pid = run.learned_side()
+    best = run.learner.best_episode
     status = str(run.status)
     return {
         "status": status,
         "reason": run.reason,
         "episodes": n,
-        "best_episode": out["best_episode"],
-        "best_cost": _finite_or_none(out["best_cost"]),
+        "best_episode": best or None,
+        "best_cost": _finite_or_none(run.learner.best_cost) if best else None,
         "diverged_at": n + 1 if status == "diverged" else None,
         "iae": _finite_or_none(list(pid.get("iae", []))),
         "max_abs_u": _finite_or_none(list(pid.get("max_abs_u", []))),
         "stable": bool(pid.get("stable", False)),
         "spectral_radius": _finite_or_none(float(run.convergence["spectral_radius"])),
         "eta_max": _finite_or_none(float(run.convergence["eta_max"])),
-        "gains": {k: np.asarray(v, dtype=float).tolist() for k, v in out["gains"].items()},
+        "gains": {k: np.asarray(v, dtype=float).tolist() for k, v in run.best_gains().items()},
     }
 
 
