@@ -1,13 +1,15 @@
 """The paced form of ``/api/sessions/{id}/stream`` (``?pace=...``): start, step, episode, end.
 
 What is sent (docs/api.md, "Paced stream"): one ``start`` frame (the setup and the
-baseline's run), then per episode its ``step`` frames and its ``episode`` frame, then the
-diverging episode if there was one (its steps and a ``diverged`` frame), then one ``end``
-frame carrying the final gains, the comparison and the fixed-gain runs. Frames come from
-the live session's memory while it runs and from the store afterwards, read by position,
-so a paced reader lagging a finished session by minutes holds no queue and no compute
-slot. The reader may send control messages (``{"pause": true}``, ``{"pace": "10x"}``,
-``{"skip": true}``) on the same socket.
+baseline's run), then, while the session waits for a compute place, ``queue`` frames with
+its place in line (at once, at each change, and once when it leaves the queue), then per
+episode its ``step`` frames and its ``episode`` frame, then the diverging episode if there
+was one (its steps and a ``diverged`` frame), then one ``end`` frame carrying the final
+gains, the comparison and the fixed-gain runs. Frames come from the live session's memory
+while it runs and from the store afterwards, read by position, so a paced reader lagging a
+finished session by minutes holds no queue and no compute slot. The reader may send
+control messages (``{"pause": true}``, ``{"pace": "10x"}``, ``{"skip": true}``) on the
+same socket.
 """
 
 from __future__ import annotations
@@ -27,8 +29,12 @@ from pidlab.core.learning import FRAME_POINTS
 from pidlab.encoding import dumps, loads
 from pidlab.service import pacing
 from pidlab.service.pacing import Pace, parse_pace
-from pidlab.service.sessions import LiveSession, SessionManager
+from pidlab.service.sessions import LiveSession, QueuePlace, SessionManager
 from pidlab.service.store.sessions import FRAME_PAGE
+
+#: A waiting session's place is looked at again after this long even if the queue did not
+#: change: with aging (service/scheduler.py) a heavy session may overtake a lighter one.
+QUEUE_RECHECK_SECONDS = 5.0
 
 
 class ClientGone(Exception):
@@ -284,10 +290,52 @@ async def _episodes(manager: SessionManager, session_id: str, live: LiveSession 
             hub.unsubscribe(watcher)
 
 
+def _queue_frame(place: QueuePlace) -> str:
+    status = "queued" if place.position is not None else "running"
+    return dumps({"type": "queue", "status": status, "position": place.position,
+                  "waiting": place.waiting}).decode()
+
+
+async def _queue(manager: SessionManager, session_id: str, pacer: _Pacer,
+                 gone: asyncio.Task[None]) -> None:
+    """While the session waits: its place now and at each change; once more when it starts.
+
+    Nothing is asked per socket in a loop: the manager wakes the stream when a session
+    joins, leaves or starts (:meth:`SessionManager.watch_queue`), and aging is looked at
+    every :data:`QUEUE_RECHECK_SECONDS`. Returns at once for a session that is not waiting,
+    and without a last frame for one that ends before it starts (its end frame follows).
+    """
+    if manager.queue_place(session_id).position is None:
+        return
+    watcher = manager.watch_queue()
+    sent: QueuePlace | None = None
+    try:
+        while True:
+            watcher.wakeup.clear()
+            place = manager.queue_place(session_id)
+            if place.position is None:
+                if place.started:
+                    await pacer.send(_queue_frame(place))
+                return
+            if place != sent:
+                await pacer.send(_queue_frame(place))
+                sent = place
+            waiter = asyncio.ensure_future(watcher.wakeup.wait())
+            try:
+                await asyncio.wait({gone, waiter}, timeout=QUEUE_RECHECK_SECONDS,
+                                   return_when=asyncio.FIRST_COMPLETED)
+            finally:
+                waiter.cancel()
+            if gone.done():
+                raise ClientGone
+    finally:
+        manager.unwatch_queue(watcher)
+
+
 async def stream_paced(websocket: WebSocket, manager: SessionManager, session_id: str,
                        live: LiveSession | None, opts: Options, control: Control,
                        gone: asyncio.Task[None], timeout: float) -> None:
-    """Start, paced episodes, the diverging episode, end; then close (1000)."""
+    """Start, the place in line while queued, paced episodes, the diverging one, end; close."""
     store = manager.store.sessions
     row = None
     if live is None:
@@ -308,6 +356,8 @@ async def stream_paced(websocket: WebSocket, manager: SessionManager, session_id
     pacer = _Pacer(websocket, control, gone, timeout, reference=reference, duration=duration)
     await pacer.send(_start_frame(session_id, status, opts.pace, plant, summary, baseline,
                                   n_max))
+    if live is not None:
+        await _queue(manager, session_id, pacer, gone)
     n_sent = 0
     async for index, text in _episodes(manager, session_id, live, n_total, control, gone):
         n_sent = index

@@ -79,6 +79,10 @@ class FairScheduler:
     def is_waiting(self, ticket_id: str) -> bool:
         return any(t.id == ticket_id for t in self._waiting)
 
+    def is_running(self, ticket_id: str) -> bool:
+        """Picked to run and not done yet."""
+        return ticket_id in self._running
+
     # -- decisions ---------------------------------------------------------------
     def _priority(self, t: Ticket, now: float) -> tuple[float, int]:
         waited = max(0.0, now - t.submitted)

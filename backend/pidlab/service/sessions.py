@@ -18,6 +18,7 @@ write; only worker and writer threads take it.
 
 from __future__ import annotations
 
+import asyncio
 import logging
 import threading
 from collections import deque
@@ -32,7 +33,7 @@ from pidlab.core.status import SessionStatus
 from pidlab.encoding import dumps
 from pidlab.service.buffer import EpisodeBuffer
 from pidlab.service.clock import SYSTEM_CLOCK, Clock
-from pidlab.service.hub import Hub
+from pidlab.service.hub import Hub, Watcher
 from pidlab.service.limits import LimitExceeded
 from pidlab.service.scheduler import LIGHT_COST, FairScheduler, Ticket
 from pidlab.service.settings import Settings
@@ -161,6 +162,17 @@ class SessionView:
     queue_position: int | None = None
 
 
+@dataclass(frozen=True)
+class QueuePlace:
+    """Where a session is in the queue: its 1-based place while it waits (the
+    ``queue_position`` of its document), how many wait in all, and whether it has left the
+    queue to run (``started``; neither waiting nor started: it ended before it started)."""
+
+    position: int | None
+    waiting: int
+    started: bool
+
+
 class SessionManager:
     """Runs sessions on ``max_running`` places plus an express one; more wait, fairly.
 
@@ -185,6 +197,8 @@ class SessionManager:
         self._writer = ThreadPoolExecutor(max_workers=1, thread_name_prefix="pidlab-writer")
         self._closing = False
         self._mean_seconds = 2.0
+        # paced streams of waiting sessions, woken when the queue changes (queue frames)
+        self._queue_watchers: set[Watcher] = set()
         self.recovered = store.sessions.recover_interrupted(
             now=clock.time(), running_reason=REASON_DIED_RUNNING,
             queued_reason=REASON_DIED_QUEUED,
@@ -207,6 +221,38 @@ class SessionManager:
         """1-based place among the waiting sessions, or ``None`` if it is not waiting."""
         with self._lock:
             return self._scheduler.position(session_id)
+
+    def queue_place(self, session_id: str) -> QueuePlace:
+        """The session's :class:`QueuePlace` now, from the scheduler (as :meth:`queue_position`)."""
+        with self._lock:
+            return QueuePlace(self._scheduler.position(session_id), self._scheduler.n_waiting,
+                              self._scheduler.is_running(session_id))
+
+    def watch_queue(self) -> Watcher:
+        """A wake-up call on the running loop, set whenever a session joins, leaves or starts.
+
+        A stream showing a waiting session's place waits on it instead of asking again and
+        again; forget it with :meth:`unwatch_queue`.
+        """
+        watcher = Watcher(asyncio.get_running_loop())
+        with self._lock:
+            self._queue_watchers.add(watcher)
+        return watcher
+
+    def unwatch_queue(self, watcher: Watcher) -> None:
+        with self._lock:
+            self._queue_watchers.discard(watcher)
+
+    def _queue_changed(self) -> None:
+        """Wake every queue watcher (caller holds the lock; never waits on a loop)."""
+        dead = []
+        for watcher in self._queue_watchers:
+            try:
+                watcher.loop.call_soon_threadsafe(watcher.wakeup.set)
+            except RuntimeError:  # that watcher's loop is closed
+                dead.append(watcher)
+        for watcher in dead:
+            self._queue_watchers.discard(watcher)
 
     def view(self, session_id: str) -> SessionView | None:
         """The session document and listing fields, from memory or from the store."""
@@ -301,6 +347,7 @@ class SessionManager:
             return
         for ticket in self._scheduler.pick():
             self._executor.submit(self._execute, self._live[ticket.id])
+        self._queue_changed()  # a session joined, or a place freed (and maybe was taken)
 
     # -- stop and delete -----------------------------------------------------------
     def stop(self, session_id: str, *, wait: float = 10.0) -> bool:
@@ -313,6 +360,8 @@ class SessionManager:
             if s is None:
                 return False
             was_waiting = self._scheduler.discard(session_id)
+            if was_waiting:
+                self._queue_changed()
         if was_waiting:
             self._finish(s, SessionStatus.STOPPED, REASON_STOPPED_QUEUED, s.buffer.summary, None)
         else:
@@ -324,8 +373,8 @@ class SessionManager:
         """Delete a session (stopping it first if active); ``False`` if there was none."""
         with self._lock:
             s = self._live.pop(session_id, None)
-            if s is not None:
-                self._scheduler.discard(session_id)
+            if s is not None and self._scheduler.discard(session_id):
+                self._queue_changed()
         if s is not None:
             with s.lock:
                 s.closed = True
@@ -463,6 +512,7 @@ class SessionManager:
             waiting = [self._live[t.id] for t in self._scheduler.order()]
             for s in waiting:
                 self._scheduler.discard(s.id)
+            self._queue_changed()
             running = [s for s in self._live.values() if s not in waiting]
         for s in waiting:
             self._finish(s, SessionStatus.STOPPED, REASON_SHUTDOWN_QUEUED, s.buffer.summary, None)
