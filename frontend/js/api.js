@@ -135,106 +135,15 @@ export const api = {
 };
 
 /**
- * Open the stream of a grid job ("sweeps" or "robustness"): `onPoint(row)` per finished point
- * (or sample row), `onEnd(frame)` once, `onClose({code, ended})`. Returns `{close()}`.
+ * One WebSocket under `/api` (`path` with its query): every JSON text frame goes to
+ * `onFrame(frame)` (an `end` frame marks the stream ended), `onClose({code, ended})` once.
+ * `send(message)` sends a JSON message (held until the socket is open); `close()` is
+ * idempotent and stops all callbacks. With `unauthorized`, a 4401 close also tells the page
+ * that the server needs the access code.
  */
-export function openGridStream(kind, id, { onPoint, onEnd, onClose }) {
+function openSocket(path, { onFrame, onClose, unauthorized = true }) {
   const proto = location.protocol === "https:" ? "wss:" : "ws:";
-  const ws = new WebSocket(`${proto}//${location.host}${BASE}/${kind}/${encodeURIComponent(id)}/stream`);
-  let closed = false;
-  let ended = false;
-  ws.addEventListener("message", (ev) => {
-    if (closed) return;
-    let frame;
-    try {
-      frame = JSON.parse(ev.data);
-    } catch {
-      return;
-    }
-    if (frame.type === "point") onPoint && onPoint(frame);
-    else if (frame.type === "end") {
-      ended = true;
-      onEnd && onEnd(frame);
-    }
-  });
-  ws.addEventListener("close", (ev) => {
-    if (closed) return;
-    closed = true;
-    onClose && onClose({ code: ev.code, ended });
-  });
-  ws.addEventListener("error", () => {});
-  return {
-    close() {
-      if (closed) return;
-      closed = true;
-      try {
-        ws.close(1000);
-      } catch {
-        /* already closing */
-      }
-    },
-  };
-}
-
-/**
- * Open the episode stream of a session.
- *
- * Calls `onFrame(frame)` for every episode frame, `onEnd(frame)` once for the end frame, and
- * `onClose({code, ended})` when the socket closes (also after an end). Returns `{close()}`;
- * closing is idempotent and stops all callbacks.
- */
-export function openStream(id, { onFrame, onEnd, onClose }) {
-  const proto = location.protocol === "https:" ? "wss:" : "ws:";
-  const ws = new WebSocket(`${proto}//${location.host}${BASE}/sessions/${encodeURIComponent(id)}/stream`);
-  let closed = false;
-  let ended = false;
-  ws.addEventListener("message", (ev) => {
-    if (closed) return;
-    let frame;
-    try {
-      frame = JSON.parse(ev.data);
-    } catch {
-      return;
-    }
-    if (frame.type === "episode") onFrame && onFrame(frame);
-    else if (frame.type === "end") {
-      ended = true;
-      onEnd && onEnd(frame);
-    }
-  });
-  ws.addEventListener("close", (ev) => {
-    if (closed) return;
-    closed = true;
-    if (ev.code === 4401) window.dispatchEvent(new CustomEvent("pidlab:unauthorized"));
-    onClose && onClose({ code: ev.code, ended });
-  });
-  // An error is always followed by a close event, which is where we react.
-  ws.addEventListener("error", () => {});
-  return {
-    close() {
-      if (closed) return;
-      closed = true;
-      try {
-        ws.close(1000);
-      } catch {
-        /* already closing */
-      }
-    },
-    get open() {
-      return !closed;
-    },
-  };
-}
-
-/**
- * The paced stream of a session (docs/api.md, "Paced stream"): every frame goes to `onFrame`;
- * `send({pause} | {pace} | {skip})` steers it; `onClose({code, ended})` once at the end.
- */
-export function openPacedStream(id, { pace = "lab", episode = null, onFrame, onClose }) {
-  const proto = location.protocol === "https:" ? "wss:" : "ws:";
-  const query = new URLSearchParams({ pace });
-  if (episode !== null) query.set("episode", String(episode));
-  const ws = new WebSocket(`${proto}//${location.host}${BASE}/sessions/${encodeURIComponent(id)}/stream?${query}`);
+  const ws = new WebSocket(`${proto}//${location.host}${BASE}${path}`);
   let closed = false;
   let ended = false;
   const pending = [];
@@ -255,9 +164,10 @@ export function openPacedStream(id, { pace = "lab", episode = null, onFrame, onC
   ws.addEventListener("close", (ev) => {
     if (closed) return;
     closed = true;
-    if (ev.code === 4401) window.dispatchEvent(new CustomEvent("pidlab:unauthorized"));
+    if (unauthorized && ev.code === 4401) window.dispatchEvent(new CustomEvent("pidlab:unauthorized"));
     if (onClose) onClose({ code: ev.code, ended });
   });
+  // An error is always followed by a close event, which is where we react.
   ws.addEventListener("error", () => {});
   return {
     send(message) {
@@ -279,4 +189,43 @@ export function openPacedStream(id, { pace = "lab", episode = null, onFrame, onC
       return !closed;
     },
   };
+}
+
+/** `onFrame` of a stream whose frames are `kind` (one callback) and then one `end`. */
+const framesOf = (kind, onKind, onEnd) => (frame) => {
+  if (frame.type === kind) onKind && onKind(frame);
+  else if (frame.type === "end") onEnd && onEnd(frame);
+};
+
+/**
+ * Open the stream of a grid job ("sweeps" or "robustness"): `onPoint(row)` per finished point
+ * (or sample row), `onEnd(frame)` once, `onClose({code, ended})`. Returns `{close()}`.
+ */
+export function openGridStream(kind, id, { onPoint, onEnd, onClose }) {
+  return openSocket(`/${kind}/${encodeURIComponent(id)}/stream`, {
+    onFrame: framesOf("point", onPoint, onEnd), onClose, unauthorized: false,
+  });
+}
+
+/**
+ * Open the episode stream of a session.
+ *
+ * Calls `onFrame(frame)` for every episode frame, `onEnd(frame)` once for the end frame, and
+ * `onClose({code, ended})` when the socket closes (also after an end). Returns `{close()}`;
+ * closing is idempotent and stops all callbacks.
+ */
+export function openStream(id, { onFrame, onEnd, onClose }) {
+  return openSocket(`/sessions/${encodeURIComponent(id)}/stream`, {
+    onFrame: framesOf("episode", onFrame, onEnd), onClose,
+  });
+}
+
+/**
+ * The paced stream of a session (docs/api.md, "Paced stream"): every frame goes to `onFrame`;
+ * `send({pause} | {pace} | {skip})` steers it; `onClose({code, ended})` once at the end.
+ */
+export function openPacedStream(id, { pace = "lab", episode = null, onFrame, onClose }) {
+  const query = new URLSearchParams({ pace });
+  if (episode !== null) query.set("episode", String(episode));
+  return openSocket(`/sessions/${encodeURIComponent(id)}/stream?${query}`, { onFrame, onClose });
 }

@@ -11,7 +11,8 @@
  *                  rejected              dropped (socket gone before the end) ──reconnect──▶ streaming
  *
  * `open(doc)` goes idle → streaming for a saved session. Events (CustomEvent, `detail` is
- * this object unless said): "phase", "status", "start", "step" (detail: the step frame),
+ * this object unless said): "phase", "status", "start", "queue" (detail: the queue frame: the
+ * place in line while it waits), "step" (detail: the step frame),
  * "episode" (detail: the episode frame), "diverged", "end", "replay" (detail: the frame).
  */
 
@@ -55,6 +56,8 @@ export class LabSession extends EventTarget {
     this.gradient = null;
     this.convergence = null;
     this.maxEpisodes = maxEpisodes;
+    /** while queued, the place in line (1 = next to start): from the POST, then the queue frames */
+    this.queuePosition = null;
     /** [{index, cost, gains}] in index order */
     this.episodes = [];
     /** the episode being drawn, sample chunk by sample chunk */
@@ -113,9 +116,10 @@ export class LabSession extends EventTarget {
     this.transition(Phase.REJECTED);
   }
 
-  /** The POST answered `{id, status}`: the stream comes next. */
-  created({ id, status }) {
+  /** The POST answered `{id, status, queue_position}`: the stream comes next. */
+  created({ id, status, queue_position: position = null }) {
     this.id = id;
+    this.queuePosition = position;
     this.transition(Phase.STREAMING);
     this._setStatus(status || "queued", null);
   }
@@ -125,6 +129,7 @@ export class LabSession extends EventTarget {
     this.id = doc.id;
     this.request = doc.request || null;
     this.maxEpisodes = (doc.request && doc.request.max_episodes) ?? this.maxEpisodes;
+    this.queuePosition = doc.queue_position ?? null;
     this.transition(Phase.STREAMING);
     // An ended session's status comes with its end frame, with everything else it ended with.
     if (!TERMINAL.has(doc.status)) this._setStatus(doc.status, doc.reason ?? null);
@@ -164,6 +169,11 @@ export class LabSession extends EventTarget {
         this.baseline = frame.baseline || null;
         if (frame.status === "queued" || frame.status === "running") this._setStatus(frame.status, null);
         this._emit("start");
+        break;
+      case "queue":
+        this.queuePosition = frame.position ?? null;
+        if (frame.status === "running" && this.status === "queued") this._setStatus("running", null);
+        this._emit("queue", frame);
         break;
       case "step": {
         if (!this.current || this.current.episode !== frame.episode) this.current = emptyTrace(frame.episode);

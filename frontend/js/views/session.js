@@ -68,7 +68,6 @@ function blank(plant) {
     spec: store.get("plantSpec"),
     stream: null,
     replayStream: null,
-    queuePoll: null,
     reconnects: 0,
     dirty: { cost: true, traj: true },
   };
@@ -132,7 +131,6 @@ function closeSockets(v) {
   if (v.replayStream) v.replayStream.close();
   v.stream = null;
   v.replayStream = null;
-  clearInterval(v.queuePoll);
 }
 
 /** Drop the current session from the Lab: close its sockets, purge its plots. */
@@ -164,14 +162,14 @@ function setText(sel, text) {
 const short = (id) => (id && id.length > 12 ? `${id.slice(0, 8)}…` : id || "—");
 
 /** The one render of the session's status strip and of the buttons that depend on it. */
-function renderStatus(v, queueDoc = null) {
+function renderStatus(v) {
   const s = v.session;
   const word = s.status || "";
   const el = $("[data-status]");
   el.textContent = word;
   el.dataset.word = word;
   $("[data-status-empty]").hidden = Boolean(word);
-  $("[data-queue]").textContent = word === SessionStatus.QUEUED ? queueWords(queueDoc || { status: word, queue_position: v.queuePosition }) : "";
+  $("[data-queue]").textContent = word === SessionStatus.QUEUED ? queueWords({ status: word, queue_position: s.queuePosition }) : "";
   setText("[data-reason]", s.reason || "—");
   setText("[data-session-id]", short(s.id));
   $("[data-session-id]").title = s.id || "";
@@ -221,6 +219,8 @@ function listen(v) {
   const isCur = () => cur === v;
   s.addEventListener("status", () => isCur() && renderStatus(v));
   s.addEventListener("phase", () => isCur() && renderStatus(v));
+  // the place in line comes over the stream (queue frames): no request while it waits
+  s.addEventListener("queue", () => isCur() && renderStatus(v));
   s.addEventListener("start", () => {
     if (!isCur()) return;
     showJacobianUsed(v);
@@ -311,36 +311,12 @@ export async function startLearning() {
     return;
   }
   if (v !== cur) return;
-  v.queuePosition = created.queue_position ?? null;
   s.created(created);
   rememberSession(s.id);
   connect(v, s.pace);
   // Start is disabled while the session runs: keep the keyboard focus on the page (on Stop).
   $("[data-stop]").focus();
-  watchQueue(v);
   $(".status-panel").scrollIntoView({ behavior: "smooth", block: "start" });
-}
-
-/** While the session waits for a worker, ask for its place in line every second. */
-function watchQueue(v) {
-  clearInterval(v.queuePoll);
-  if (v.session.status !== SessionStatus.QUEUED) return;
-  v.queuePoll = setInterval(async () => {
-    const s = v.session;
-    if (v !== cur || s.status !== SessionStatus.QUEUED) {
-      clearInterval(v.queuePoll);
-      return;
-    }
-    try {
-      const doc = await api.session(s.id);
-      if (v === cur && s.status === SessionStatus.QUEUED && doc.status === SessionStatus.QUEUED) {
-        v.queuePosition = doc.queue_position ?? null;
-        renderStatus(v, doc);
-      }
-    } catch {
-      /* the stream still tells us when it starts */
-    }
-  }, 1000);
 }
 
 /** The Ĵ the session learns with, with where it came from (the server's probe when none was typed). */
@@ -419,7 +395,6 @@ function replay(v, index) {
 
 function finish(v) {
   const s = v.session;
-  clearInterval(v.queuePoll);
   if (v.stream) v.stream.close();
   v.stream = null;
   const doc = s.document();
@@ -498,7 +473,6 @@ export function openDocument(doc) {
   s.open(doc);
   renderStatus(v);
   connect(v, TERMINAL.has(doc.status) ? "instant" : $("[data-pace]").value || DEFAULT_PACE);
-  if (!TERMINAL.has(doc.status)) watchQueue(v);
 }
 
 /* ------------------------------------------------------------------ drawing */
