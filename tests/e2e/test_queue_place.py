@@ -13,23 +13,13 @@ import httpx
 import pytest
 from playwright.sync_api import expect
 
+from api.test_stream_queue import BLOCKER  # tests/api (pytest puts tests/ on the path)
+
 from .conftest import Recorder, new_page, open_lab
 
 pytestmark = pytest.mark.e2e
 
 
-
-def _chain(n: int) -> dict[str, Any]:
-    """A stable n-state chain x_i' = -x_i + x_{i+1} driven at its end, output x_1 (gain 1)."""
-    a = [[-1.0 if i == j else (1.0 if j == i + 1 else 0.0) for j in range(n)] for i in range(n)]
-    b = [[1.0 if i == n - 1 else 0.0] for i in range(n)]
-    c = [[1.0 if j == 0 else 0.0 for j in range(n)]]
-    return {"type": "state-space", "A": a, "B": b, "C": c, "dt": 0.01}
-
-
-#: Holds the only compute place for minutes unless stopped (50 states, 200 × 99 901 samples).
-BLOCKER = {"plant": _chain(50), "max_episodes": 200, "tolerance": 1e-300, "patience": 1000,
-           "eta": 1e-9, "jacobian": [[1.0]], "scenario": {"duration": 999.0}}
 #: Waits ahead of the page's session: heavy enough not to take the express place (4 states ×
 #: 30 001 samples × 200 episodes), lighter than the page's (90 001 samples), so it goes first.
 AHEAD = {"plant": "catamaran", "max_episodes": 200, "eta": 1e-9, "tolerance": 1e-300,
