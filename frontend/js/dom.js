@@ -49,10 +49,10 @@ export function fmtTime(value) {
 export function coalesce(fn, minMs = 250) {
   let scheduled = false;
   let last = 0;
-  const run = () => {
+  const run = (frameTime) => {
     scheduled = false;
     last = performance.now();
-    fn();
+    fn(frameTime);
   };
   return function schedule() {
     if (scheduled) return;

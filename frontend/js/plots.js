@@ -118,6 +118,12 @@ export function show(el, build) {
     el.dataset.empty = "Loading the plotting library…";
     return;
   }
+  streamed.delete(el);
+  react(el, build, fig);
+}
+
+/** The full draw: Plotly.react (a diff, but it lays out the whole figure again). */
+function react(el, build, fig) {
   delete el.dataset.empty;
   if (!live.has(el)) el.addEventListener("plotly_afterplot", () => untab(el));
   live.set(el, build);
@@ -128,10 +134,226 @@ export function show(el, build) {
   if (done && done.then) done.then(() => untab(el));
 }
 
+/* ------------------------------------------------------------------ streaming */
+
+/**
+ * A plot redrawn many times a second while a session streams (the Lab's cost, gains, outputs and
+ * inputs) is drawn by `stream`, not `show`. A full Plotly.react lays the whole figure out again
+ * (defaults, autorange, every axis's ticks and labels, the legend, the drag boxes): 50–250 ms a
+ * redraw on a 2-core machine, which was every long task on the page. Here the figure is fully
+ * drawn only when its structure changes (traces added or dropped, a style, the layout); new
+ * points go through `Plotly.animate` with no transition and no redraw, which re-plots only the
+ * traces' paths. So that the axes need not be laid out again either, their ranges are ours and
+ * sticky (`stickyRange`): they change only when the data leave them or fill much less of them,
+ * and then by a relayout of the ranges alone.
+ */
+const streamed = new Map();
+
+/** Axis keys ("xaxis", "yaxis2", …) and trace axis ids ("x", "y2", …). */
+const AXIS_KEY = /^[xy]axis\d*$/;
+const axisKey = (id) => `${id[0]}axis${id.slice(1)}`;
+/** What a figure's redraw may change without a full redraw. */
+const AXIS_LIVE = ["range", "autorange", "tickvals", "ticktext", "tickmode", "dtick", "tick0"];
+const TRACE_LIVE = ["x", "y", "name", "legendgroup", "hovertemplate", "hovertext"];
+
+/** A round step of about `raw`: 1, 2 or 5 × 10ᵏ. */
+function niceStep(raw) {
+  const mag = 10 ** Math.floor(Math.log10(raw));
+  return [1, 2, 5, 10].map((m) => m * mag).find((x) => x >= raw * (1 - 1e-9));
+}
+
+/**
+ * The range an axis shows for data over [lo, hi] (log10 units on a log axis), given the range it
+ * showed before (`prev`, or null): kept while the data stay inside it and fill at least 40 % of
+ * it; otherwise padded (`pad` of the span each side, a quarter more on a side the data grew
+ * past), rounded outward to a round step, from 0 when `tozero`. Null when there are no data.
+ */
+export function stickyRange(prev, lo, hi, { pad = 0.05, tozero = false } = {}) {
+  if (!Number.isFinite(lo) || !Number.isFinite(hi)) return prev || null;
+  if (tozero) {
+    lo = Math.min(lo, 0);
+    hi = Math.max(hi, 0);
+  }
+  if (prev && lo >= prev[0] && hi <= prev[1] && hi - lo >= 0.4 * (prev[1] - prev[0])) return prev;
+  let span = hi - lo;
+  if (!(span > 0)) {
+    span = Math.abs(hi) * 0.2 || 1;
+    lo -= span / 2;
+    hi += span / 2;
+  }
+  let a = lo - pad * span;
+  let b = hi + pad * span;
+  if (prev && hi > prev[1]) b += 0.25 * span;
+  if (prev && lo < prev[0]) a -= 0.25 * span;
+  const step = niceStep((b - a) / 10);
+  a = Math.floor(a / step + 1e-9) * step;
+  b = Math.ceil(b / step - 1e-9) * step;
+  if (tozero && lo >= 0) a = 0;
+  if (tozero && hi <= 0) b = 0;
+  return [Number(a.toPrecision(12)), Number(b.toPrecision(12))];
+}
+
+/** Each axis's data extent [lo, hi] (log10 on a log axis), from the traces drawn on it. */
+function extents(fig) {
+  const out = {};
+  const grow = (key, values, log) => {
+    let lo = Infinity;
+    let hi = -Infinity;
+    for (const v of values || []) {
+      if (typeof v !== "number" || !Number.isFinite(v) || (log && !(v > 0))) continue;
+      const w = log ? Math.log10(v) : v;
+      if (w < lo) lo = w;
+      if (w > hi) hi = w;
+    }
+    const e = out[key] || (out[key] = { lo: Infinity, hi: -Infinity, lines: true });
+    e.lo = Math.min(e.lo, lo);
+    e.hi = Math.max(e.hi, hi);
+  };
+  for (const tr of fig.data) {
+    if (tr.visible === false) continue;
+    const xk = axisKey(tr.xaxis || "x");
+    const yk = axisKey(tr.yaxis || "y");
+    grow(xk, tr.x, (fig.layout[xk] || {}).type === "log");
+    grow(yk, tr.y, (fig.layout[yk] || {}).type === "log");
+    if ((tr.mode || "lines") !== "lines") out[xk].lines = false;
+  }
+  return out;
+}
+
+/** Set every axis's range from the data (sticky against `prev`); log ticks follow the range. */
+function fixRanges(fig, prev) {
+  const ext = extents(fig);
+  const ranges = {};
+  for (const key of Object.keys(fig.layout)) {
+    if (!AXIS_KEY.test(key) || !ext[key]) continue;
+    const ax = fig.layout[key];
+    const e = ext[key];
+    // a time or episode axis of lines is drawn edge to edge, as Plotly's autorange does
+    const pad = key[0] === "x" && e.lines ? 0 : 0.05;
+    const r = stickyRange(prev && prev[key], e.lo, e.hi, { pad, tozero: ax.rangemode === "tozero" });
+    if (!r) continue;
+    ranges[key] = r;
+    ax.range = r;
+    ax.autorange = false;
+    ax.ticklabeloverflow = "allow"; // ticks sit inside our ranges: no label to measure and hide
+    if (ax.type === "log" && ax.tickmode === "array") Object.assign(ax, logTicks(10 ** r[0], 10 ** r[1]));
+  }
+  return ranges;
+}
+
+const pick = (obj, keys) => {
+  const out = {};
+  for (const k of keys) out[k] = obj[k];
+  return out;
+};
+const omit = (obj, keys) => {
+  const out = {};
+  for (const k of Object.keys(obj)) if (!keys.includes(k)) out[k] = obj[k];
+  return out;
+};
+
+/**
+ * What must match for a redraw to skip the full one: the layout but for the axes' ranges and
+ * ticks, every trace but for its data, name and hover text, and the length of each name (the
+ * legend is laid out for it).
+ */
+function structure(fig) {
+  const layout = {};
+  for (const [k, v] of Object.entries(fig.layout)) layout[k] = AXIS_KEY.test(k) ? omit(v, AXIS_LIVE) : v;
+  const data = fig.data.map((tr) => ({ ...omit(tr, TRACE_LIVE), nameLength: String(tr.name || "").length }));
+  return JSON.stringify({ layout, data });
+}
+
+const sameArray = (a, b) => a === b || (Array.isArray(a) && Array.isArray(b) && a.length === b.length && a.every((v, i) => v === b[i]));
+
+/** The legend's entries say the traces' current names (the names changed, not their lengths). */
+function relabelLegend(el) {
+  for (const g of el.querySelectorAll(".legend .traces")) {
+    const d = g.__data__;
+    const tr = d && d[0] && d[0].trace;
+    const full = tr && el._fullData ? el._fullData[tr.index] : null;
+    const text = g.querySelector(".legendtext");
+    if (!full || !text || text.textContent === full.name) continue;
+    text.textContent = full.name;
+    text.setAttribute("data-unformatted", full.name);
+  }
+}
+
+/**
+ * Draw `build` into `el` as a streaming plot (see above): a full draw the first time and when the
+ * structure changes; otherwise the changed ranges relaid out and the changed traces re-plotted.
+ * One call at a time per plot: a call made while the previous update is still applying waits
+ * for it, and only the latest such call is drawn.
+ */
+export function stream(el, build) {
+  const st = streamed.get(el);
+  if (st && st.busy) {
+    st.next = build;
+    return;
+  }
+  const fig = build({ ...theme(), width: el.clientWidth });
+  if (fig.empty !== undefined || !P()) {
+    streamed.delete(el);
+    show(el, build);
+    return;
+  }
+  const ranges = fixRanges(fig, st && st.ranges);
+  const key = structure(fig);
+  if (!st || st.key !== key || !live.has(el) || !el.data || el.data.length !== fig.data.length) {
+    react(el, build, fig);
+    streamed.set(el, { key, ranges, fig, busy: false, next: null });
+    return;
+  }
+  const relayout = {};
+  for (const [name, ax] of Object.entries(fig.layout)) {
+    if (!AXIS_KEY.test(name)) continue;
+    const was = st.fig.layout[name] || {};
+    for (const k of AXIS_LIVE) {
+      if (k !== "autorange" && !sameArray(ax[k], was[k])) relayout[`${name}.${k}`] = ax[k] === undefined ? null : ax[k];
+    }
+  }
+  const traces = [];
+  const data = [];
+  let renamed = false;
+  fig.data.forEach((tr, i) => {
+    const was = st.fig.data[i];
+    if (TRACE_LIVE.every((k) => sameArray(tr[k], was[k]))) return;
+    if (tr.name !== was.name) renamed = true;
+    traces.push(i);
+    data.push(pick(tr, TRACE_LIVE.filter((k) => tr[k] !== undefined)));
+  });
+  live.set(el, build);
+  st.ranges = ranges;
+  st.fig = fig;
+  if (Object.keys(relayout).length) P().relayout(el, relayout);
+  if (!traces.length) return;
+  st.busy = true;
+  const settle = () => {
+    st.busy = false;
+    if (streamed.get(el) !== st) return;
+    if (renamed) relabelLegend(el);
+    const next = st.next;
+    st.next = null;
+    if (next && el.isConnected) stream(el, next);
+  };
+  let settled = false;
+  const once = () => {
+    if (!settled) {
+      settled = true;
+      settle();
+    }
+  };
+  P().animate(el, { data, traces, layout: {} }, {
+    mode: "immediate", transition: { duration: 0 }, frame: { duration: 0, redraw: false },
+  }).then(once, once);
+  setTimeout(once, 1000); // never wait for ever on an update Plotly dropped
+}
+
 /** Free a plot's Plotly state and listeners (call before dropping or reusing its element). */
 export function purge(el) {
   if (!el) return;
   waiting.delete(el);
+  streamed.delete(el);
   const had = live.delete(el);
   if (P() && (had || el.classList.contains("js-plotly-plot"))) P().purge(el);
 }
@@ -143,7 +365,10 @@ export function retheme() {
       purge(el);
       continue;
     }
-    show(el, build);
+    if (streamed.has(el)) {
+      streamed.delete(el);
+      stream(el, build);
+    } else show(el, build);
   }
 }
 

@@ -64,6 +64,8 @@ export class LabSession extends EventTarget {
     this.current = null;
     /** the last complete episode {index, t, y, u, e} */
     this.previous = null;
+    /** the complete episode before that one (drawn beside it until the next episode's first step) */
+    this.older = null;
     this.baseline = null;
     this.diverged = null;
     /** the end frame's results: gains, best_episode, best_cost, comparison */
@@ -195,6 +197,7 @@ export class LabSession extends EventTarget {
         } else {
           this.episodes.push(ep);
         }
+        this.older = this.previous;
         this.previous = { index: frame.index, t: frame.t, y: frame.y, u: frame.u };
         this.current = null;
         if (this.status === "queued") this._setStatus("running", null);

@@ -8,7 +8,7 @@
 import { api, ApiError, openPacedStream } from "../api.js";
 import { $, h, replace, fmt, coalesce } from "../dom.js";
 import { clearErrors, showApiErrors, showLocalErrors } from "../fields.js";
-import { show, purge, costFigure, channelsFigure, gainsFigure, downloadPng, PID_COLOR, BASE_COLOR } from "../plots.js";
+import { stream, purge, costFigure, channelsFigure, gainsFigure, downloadPng, PID_COLOR, BASE_COLOR } from "../plots.js";
 import { plantKey } from "../defaults.js";
 import { store } from "../store.js";
 import { SessionStatus, TERMINAL, queueWords } from "../status.js";
@@ -76,8 +76,8 @@ function blank(plant) {
 }
 
 /** Trajectories redraw at most ten times a second, the cost and gains four times. */
-const redrawTraj = coalesce(() => draw("traj"), 100);
-const redrawCost = coalesce(() => draw("cost"), 250);
+const redrawTraj = coalesce((frame) => draw("traj", frame), 100);
+const redrawCost = coalesce((frame) => draw("cost", frame), 250);
 
 export function initSession({ onFinished } = {}) {
   const els = plotEls();
@@ -504,6 +504,9 @@ function trajectorySeries(v) {
     if (s.previous) add(`episode ${s.previous.index}`, s.previous, { color: PREVIOUS_COLOR, width: 1 });
     add(`episode ${s.current.episode}`, s.current, { color: PID_COLOR });
   } else if (s.previous) {
+    // Between two episodes the last one is drawn as it was while it ran, beside the one before
+    // it: the figure keeps its traces, so the next step only moves their data (no full redraw).
+    if (s.older && !s.ended) add(`episode ${s.older.index}`, s.older, { color: PREVIOUS_COLOR, width: 1 });
     add(`episode ${s.previous.index}`, s.previous, { color: PID_COLOR });
   }
   if (s.diverged && !s.replaying) {
@@ -517,7 +520,37 @@ function trajectorySeries(v) {
   return list;
 }
 
-function draw(what) {
+/**
+ * Plot jobs waiting for an animation frame, by plot: one plot is drawn per frame, so no two
+ * plots' work lands in one task (a newer job for a plot replaces the one still waiting).
+ */
+const plotJobs = new Map();
+let plotFrame = 0;
+let jobFrameTime = null;
+
+function runPlotJob(frameTime) {
+  plotFrame = 0;
+  const first = plotJobs.entries().next();
+  if (first.done) return;
+  const [key, job] = first.value;
+  plotJobs.delete(key);
+  jobFrameTime = frameTime;
+  job();
+  if (plotJobs.size && !plotFrame) plotFrame = requestAnimationFrame(runPlotJob);
+}
+
+/** Queue `jobs` ([plot key, job]); the first runs now if no plot was drawn in this frame yet. */
+function queuePlots(jobs, frameTime) {
+  for (const [key, job] of jobs) {
+    plotJobs.delete(key);
+    plotJobs.set(key, job);
+  }
+  if (!plotJobs.size) return;
+  if (!plotFrame && frameTime !== undefined && frameTime !== jobFrameTime) runPlotJob(frameTime);
+  else if (!plotFrame) plotFrame = requestAnimationFrame(runPlotJob);
+}
+
+function draw(what, frameTime) {
   const v = cur;
   if (!v || !v.plant) return;
   if (what === "cost" ? !v.dirty.cost : !v.dirty.traj) return;
@@ -540,8 +573,8 @@ function draw(what) {
         mode: "markers", symbol: "x", markerSize: 11, hovertext: s.diverged.reason,
       });
     }
-    jobs.push(() => show(els.cost, costFigure(series)));
-    jobs.push(() => show(els.gains, gainsFigure(eps, plant.inputs, plant.outputs)));
+    jobs.push(["cost", () => stream(els.cost, costFigure(series))]);
+    jobs.push(["gains", () => stream(els.gains, gainsFigure(eps, plant.inputs, plant.outputs))]);
     setText('[data-summary="cost"]', costSummary(eps) + (s.diverged ? ` Episode ${s.diverged.index} diverged (marked ✕): ${s.diverged.reason}.` : ""));
     setText('[data-summary="gains"]', gainsSummary(eps, plant.inputs, plant.outputs));
   } else {
@@ -555,28 +588,21 @@ function draw(what) {
       shapes.push({ type: "line", xref: "x", yref: "paper", x0: tc, x1: tc, y0: 0, y1: 1, line: { color: DIVERGED_COLOR, width: 1, dash: "dot" } });
     }
     const firstStep = s.current && !v.stepDrawn;
-    jobs.push(() => {
-      show(els.outputs, channelsFigure(plant.outputs, ys, { empty: "Outputs of the current episode appear here", shapes }));
+    jobs.push(["outputs", () => {
+      stream(els.outputs, channelsFigure(plant.outputs, ys, { empty: "Outputs of the current episode appear here", shapes }));
       // For the browser benchmark: when the first step of this session was on screen.
       if (firstStep) {
         v.stepDrawn = true;
         performance.mark("pidlab:first-step");
       }
-    });
-    jobs.push(() => show(els.inputs, channelsFigure(plant.inputs, us, { empty: "Inputs of the current episode appear here", shapes })));
+    }]);
+    jobs.push(["inputs", () => stream(els.inputs, channelsFigure(plant.inputs, us, { empty: "Inputs of the current episode appear here", shapes }))]);
     setText('[data-summary="outputs"]', channelsSummary(plant.outputs, ys));
     setText('[data-summary="inputs"]', channelsSummary(plant.inputs, us));
     renderWatch(v);
   }
   // One plot per animation frame: no single long task, the page stays responsive while streaming.
-  const next = () => {
-    if (v !== cur) return;
-    const job = jobs.shift();
-    if (!job) return;
-    job();
-    if (jobs.length) requestAnimationFrame(next);
-  };
-  next();
+  queuePlots(jobs.map(([key, job]) => [key, () => v === cur && job()]), frameTime);
 }
 
 /** For tests: is a stream open right now? */
