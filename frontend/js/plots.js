@@ -165,8 +165,8 @@ function niceStep(raw) {
 /**
  * The range an axis shows for data over [lo, hi] (log10 units on a log axis), given the range it
  * showed before (`prev`, or null): kept while the data stay inside it and fill at least 40 % of
- * it; otherwise padded (`pad` of the span each side, a quarter more on a side the data grew
- * past), rounded outward to a round step, from 0 when `tozero`. Null when there are no data.
+ * it; otherwise padded (`pad` of the span each side, half the span more on a side the data
+ * grew past, so that a growing series moves the axis a few times, not at each point), rounded outward to a round step, from 0 when `tozero`. Null when there are no data.
  */
 export function stickyRange(prev, lo, hi, { pad = 0.05, tozero = false } = {}) {
   if (!Number.isFinite(lo) || !Number.isFinite(hi)) return prev || null;
@@ -183,8 +183,8 @@ export function stickyRange(prev, lo, hi, { pad = 0.05, tozero = false } = {}) {
   }
   let a = lo - pad * span;
   let b = hi + pad * span;
-  if (prev && hi > prev[1]) b += 0.25 * span;
-  if (prev && lo < prev[0]) a -= 0.25 * span;
+  if (prev && hi > prev[1]) b += 0.5 * span;
+  if (prev && lo < prev[0]) a -= 0.5 * span;
   const step = niceStep((b - a) / 10);
   a = Math.floor(a / step + 1e-9) * step;
   b = Math.ceil(b / step - 1e-9) * step;

@@ -121,3 +121,56 @@ def test_replay_an_episode_of_a_finished_session(lab: tuple[Page, Recorder]) -> 
     paths = [urlsplit(u).path for u in rec.request_urls]
     assert not any(p.startswith("/api/simulations") for p in paths)
     assert rec.page_errors == []
+
+
+def test_streamed_points_move_the_traces_without_redrawing_the_figures(
+        lab: tuple[Page, Recorder]) -> None:
+    """While a session streams, new samples and new episodes are added to the plots' traces, not
+    drawn as new figures: the current episode's trace grows many times between two calls of
+    Plotly.react on its plot (counted at Plotly's door), and so does the cost plot's."""
+    page, rec = lab
+    page.evaluate("""() => {
+      const w = window.__watch = {
+        on: false, stop: false, full: { outputs: 0, cost: 0 }, lengths: { outputs: [], cost: [] },
+      };
+      const react = window.Plotly.react;
+      window.Plotly.react = function (el, ...rest) {
+        const key = el && el.dataset && el.dataset.plot;
+        if (w.on && key in w.full) w.full[key] += 1;
+        return react.call(this, el, ...rest);
+      };
+      const sample = () => {
+        const ep2 = (document.querySelector('[data-plot=outputs]').data || []).find((t) => t.name === 'episode 2');
+        if (ep2 && ep2.x.length < 300) w.on = true;  // from the second episode's first step
+        if (w.on) {
+          w.lengths.outputs.push(ep2 ? ep2.x.length : -1);
+          const cost = document.querySelector('[data-plot=cost]').data || [];
+          w.lengths.cost.push(cost.length ? cost[0].x.length : 0);
+        }
+        if (!w.stop) requestAnimationFrame(sample);
+      };
+      requestAnimationFrame(sample);
+    }""")
+    page.get_by_role("button", name="Start learning").click()
+    page.wait_for_function(
+        "() => (document.querySelector('[data-plot=cost]').data || [{x: []}])[0].x.length >= 12",
+        timeout=60_000)
+    got = page.evaluate("() => { window.__watch.stop = true; return window.__watch; }")
+    grew = sorted({n for n in got["lengths"]["outputs"] if 0 < n < 300})
+    points = sorted(set(got["lengths"]["cost"]))
+    # the second episode was seen part-drawn at many lengths, the cost plot at many episodes ...
+    assert len(grew) >= 6, grew
+    assert len(points) >= 8, points
+    # ... with far fewer full draws of either figure (a new structure or new axis ranges)
+    assert got["full"]["outputs"] * 3 <= len(grew), (got["full"], grew)
+    assert got["full"]["cost"] * 3 <= len(points), (got["full"], points)
+    # the legend names the traces drawn (it follows the episode numbers without a full draw)
+    page.wait_for_function("""() => {
+      const el = document.querySelector('[data-plot=outputs]');
+      const names = el.data.filter((t) => t.showlegend !== false).map((t) => t.name);
+      const shown = [...el.querySelectorAll('.legend .traces .legendtext')].map((t) => t.textContent);
+      return names.length > 1 && JSON.stringify(names) === JSON.stringify(shown);
+    }""")
+    page.get_by_role("button", name="Skip to end").click()
+    expect(page.get_by_role("status")).to_have_text(ENDED, timeout=30_000)
+    assert rec.console_errors == [] and rec.page_errors == []
