@@ -1,7 +1,7 @@
 // Figure builders (frontend/js/plots.js): clean log ticks, named gains, titled PNG exports, no cloud.
 import { test } from "node:test";
 import assert from "node:assert/strict";
-import { logTicks, costFigure, gainsFigure, exportFigure, channelsFigure, column, CONFIG } from "../../frontend/js/plots.js";
+import { logTicks, costFigure, gainsFigure, exportFigure, channelsFigure, column, CONFIG, stickyRange } from "../../frontend/js/plots.js";
 
 const THEME = { bg: "#fff", fg: "#000", grid: "#eee", zero: "#ccc", muted: "#666", font: "sans-serif", width: 800 };
 const INPUTS = [{ name: "bow foil", unit: "deg" }, { name: "stern foil", unit: "deg" }];
@@ -75,4 +75,27 @@ test("no share-to-cloud, no Chart Studio, no logo", () => {
 test("column picks one channel of per-time rows", () => {
   assert.deepEqual(column([[1, 2], [3, 4]], 1), [2, 4]);
   assert.deepEqual(column(null, 0), []);
+});
+
+test("a streamed axis keeps its range while the data stay inside it, and moves a few times as they grow", () => {
+  const first = stickyRange(null, -0.8, 1.1);
+  assert.ok(first[0] <= -0.8 && first[1] >= 1.1);
+  assert.equal(stickyRange(first, -0.7, 1.0), first); // inside, most of it filled: the same array
+  const wider = stickyRange(first, -0.8, 3);
+  assert.ok(wider[1] >= 3 && wider[0] <= -0.8);
+  const narrow = stickyRange(wider, 0.01, 0.02); // fills a sliver of it: drawn again around the data
+  assert.ok(narrow[0] <= 0.01 && narrow[1] >= 0.02 && narrow[1] - narrow[0] < 0.1);
+  // an episode axis from 0 growing one episode at a time to 60 moves at most 8 times
+  let r = null;
+  let moves = 0;
+  for (let n = 1; n <= 60; n++) {
+    const next = stickyRange(r, 1, n, { pad: 0, tozero: true });
+    assert.ok(next[0] === 0 && next[1] >= n);
+    if (next !== r) moves += 1;
+    r = next;
+  }
+  assert.ok(moves <= 8, String(moves));
+  assert.equal(stickyRange(null, NaN, 1), null);
+  const flat = stickyRange(null, 2, 2);
+  assert.ok(flat[0] < 2 && flat[1] > 2);
 });
