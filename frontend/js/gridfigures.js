@@ -13,6 +13,15 @@ const DIVERGED_COLOR = "rgba(214, 85, 63, 0.9)";
 export const isNumber = (v) => typeof v === "number" && Number.isFinite(v);
 const num = isNumber;
 
+/**
+ * A plant spec as one string, the same for equal specs whatever the order of their keys (a
+ * reload's spec comes back from the server, a run's from the form).
+ */
+export function specKey(spec) {
+  const canon = (v) => (Array.isArray(v) ? v.map(canon)
+    : v && typeof v === "object" ? Object.fromEntries(Object.keys(v).sort().map((k) => [k, canon(v[k])])) : v);
+  return JSON.stringify(canon(spec ?? null));
+}
 
 /** The numbers of a session body a sweep may vary on this plant: `[{path, label, log}]`. */
 export function sweepPaths(plant) {
@@ -55,36 +64,84 @@ export function sweepMetrics(plant) {
   return out;
 }
 
+/* ------------------------------------------------------------------ sweep: cells */
+
+/**
+ * Where cell (ix, iy) of a sweep is and what it holds, in plain words: `{where, what}` with
+ * `what` a list of phrases ("pending", the metric and the session's status, or the episode it
+ * diverged in). The heat map's hover text and the keyboard grid's labels both come from here.
+ */
+export function cellInfo(sweep, metric, ix, iy) {
+  const [ax, ay] = sweep.axes;
+  const ny = ay.values.length;
+  const where = `${ax.label} = ${fmt(ax.values[ix])}, ${ay.label} = ${fmt(ay.values[iy])}`;
+  const row = sweep.rows.get(ix * ny + iy);
+  if (!row) return { where, what: ["pending"] };
+  const v = metric.value(row);
+  if (row.status === "diverged") {
+    return { where, what: [`diverged in episode ${row.diverged_at ?? "?"}`, ...(num(v) ? [`${metric.label} of the best gains ${fmt(v)}`] : [])] };
+  }
+  return { where, what: [`${metric.label} ${num(v) ? fmt(v) : "—"} (${row.status})`] };
+}
+
+/** The accessible name of cell (ix, iy): its coordinates, then what it holds. */
+export function cellLabel(sweep, metric, ix, iy) {
+  const { where, what } = cellInfo(sweep, metric, ix, iy);
+  return `${where}: ${what.join("; ")}`;
+}
+
+/**
+ * The cell a key moves to on an `nx` × `ny` heat map, as it is drawn (x to the right, y
+ * upwards): arrows one cell (stopping at the edges), Home / End the ends of the row (with
+ * Ctrl the top-left / bottom-right cell), PageUp / PageDown the top / bottom row. `null` for
+ * any other key.
+ */
+export function moveCell({ ix, iy }, key, nx, ny, ctrl = false) {
+  const clamp = (v, n) => Math.min(n - 1, Math.max(0, v));
+  switch (key) {
+    case "ArrowRight": return { ix: clamp(ix + 1, nx), iy };
+    case "ArrowLeft": return { ix: clamp(ix - 1, nx), iy };
+    case "ArrowUp": return { ix, iy: clamp(iy + 1, ny) };
+    case "ArrowDown": return { ix, iy: clamp(iy - 1, ny) };
+    case "Home": return ctrl ? { ix: 0, iy: ny - 1 } : { ix: 0, iy };
+    case "End": return ctrl ? { ix: nx - 1, iy: 0 } : { ix: nx - 1, iy };
+    case "PageUp": return { ix, iy: ny - 1 };
+    case "PageDown": return { ix, iy: 0 };
+    default: return null;
+  }
+}
+
 /* ------------------------------------------------------------------ sweep: figure */
 
 /**
  * The heat map of `metric` over the two axes: `{data, layout}` (or `{empty}`).
  * `sweep`: `{axes: [{path, label, values}] (x then y), rows: Map(index → row)}`; the grid is
- * row-major over [x, y] (index = ix · ny + iy), as the server numbers it.
+ * row-major over [x, y] (index = ix · ny + iy), as the server numbers it. `cursor` `{ix, iy}`,
+ * if given, is outlined (the keyboard grid's current cell).
  */
-export function heatmapFigure(sweep, metric, t = {}) {
+export function heatmapFigure(sweep, metric, t = {}, cursor = null) {
   if (!sweep || !sweep.axes) return { empty: "Choose two settings and run a sweep." };
   const [ax, ay] = sweep.axes;
   const nx = ax.values.length;
   const ny = ay.values.length;
   const z = Array.from({ length: ny }, () => Array(nx).fill(null));
-  const hover = Array.from({ length: ny }, () => Array(nx).fill("pending"));
   const div = Array.from({ length: ny }, () => Array(nx).fill(null));
+  const hover = Array.from({ length: ny }, (_, iy) => Array.from({ length: nx }, (__, ix) => {
+    const { where, what } = cellInfo(sweep, metric, ix, iy);
+    return [where, ...what].join("<br>");
+  }));
   const divX = [];
   const divY = [];
   for (const [index, row] of sweep.rows) {
     const ix = Math.floor(index / ny);
     const iy = index % ny;
     const v = metric.value(row);
-    const where = `${ax.label} = ${fmt(ax.values[ix])}, ${ay.label} = ${fmt(ay.values[iy])}`;
     if (row.status === "diverged") {
       div[iy][ix] = 1;
       divX.push(ix);
       divY.push(iy);
-      hover[iy][ix] = `${where}<br>diverged in episode ${row.diverged_at ?? "?"}` + (num(v) ? `<br>${metric.label} of the best gains ${fmt(v)}` : "");
-    } else {
-      if (num(v)) z[iy][ix] = metric.log ? (v > 0 ? Math.log10(v) : null) : v;
-      hover[iy][ix] = `${where}<br>${metric.label} ${num(v) ? fmt(v) : "—"} (${row.status})`;
+    } else if (num(v)) {
+      z[iy][ix] = metric.log ? (v > 0 ? Math.log10(v) : null) : v;
     }
   }
   const ticks = (values) => ({
@@ -130,8 +187,22 @@ export function heatmapFigure(sweep, metric, t = {}) {
       showlegend: true,
       hovermode: "closest",
       autosize: true,
+      shapes: cursor ? cursorShapes(cursor, t) : [],
     },
   };
+}
+
+/**
+ * A two-tone outline of cell (ix, iy), visible on light and dark cells alike; drawn a little
+ * inside the cell, so that the plot's edge does not clip half of it.
+ */
+function cursorShapes({ ix, iy }, t) {
+  const r = 0.46;
+  const rect = (stroke, width) => ({
+    type: "rect", xref: "x", yref: "y", x0: ix - r, x1: ix + r, y0: iy - r, y1: iy + r,
+    line: { color: stroke, width }, fillcolor: "rgba(0,0,0,0)", layer: "above",
+  });
+  return [rect(t.bg || "#ffffff", 6), rect(t.fg || "#1f2630", 3)];
 }
 
 /* ------------------------------------------------------------------ robustness */
