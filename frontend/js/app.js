@@ -15,7 +15,7 @@ import {
 } from "./views/session.js";
 import { initHistory, refreshHistory } from "./views/history.js";
 import { initInstructor, showInstructor } from "./views/instructor.js";
-import { initSweeps, sweepState } from "./views/sweeps.js";
+import { initSweeps, restoreGrids, sweepState } from "./views/sweeps.js";
 import { initPresets } from "./views/presets.js";
 
 /* ------------------------------------------------------------------ theme */
@@ -194,6 +194,8 @@ async function main() {
   // A reload shows the session that was on screen (its plant, setup, curves and result).
   const last = rememberedSession();
   if (last) await openSession(last, { quiet: true });
+  // ... and the last sweep and robustness study (fetched while the page gets ready).
+  restoreGrids().catch(() => {});
   document.documentElement.dataset.ready = "true";
   performance.mark("pidlab:ready");
   loadPlotly();

@@ -5,11 +5,15 @@
  * (η, W_P[i], W_I[i], W_D[i]) with lin/log ranges, run on the server's cluster
  * (`POST /api/sweeps`); the heat map of a chosen metric fills in as points arrive over the
  * stream, the points whose session diverged drawn as their own hatched layer; clicking a cell
- * opens that point in the Lab (fills the form and starts it).
+ * opens that point in the Lab (fills the form and starts it). The cells are mirrored as an ARIA
+ * grid for the keyboard (Tab to it, arrows, Enter or Space opens the point as a click does).
  *
  * Robustness: the finished session's learned gains and its baseline controller, held fixed,
  * on perturbed copies of its plant (`POST /api/robustness`): a table per controller and box
  * plots of the chosen metric.
+ *
+ * The last sweep and study are remembered (their ids, in localStorage): a reload shows them
+ * again from the server's documents, and follows them if they are still running.
  *
  * The figure builders and path helpers are pure, in ../gridfigures.js.
  */
@@ -20,11 +24,71 @@ import { readNumber, clearErrors, showLocalErrors } from "../fields.js";
 import { show } from "../plots.js";
 import {
   sweepPaths, getPath, setPath, sweepMetrics, heatmapFigure, robustMetrics, boxFigure, isNumber as num,
+  cellLabel, moveCell, specKey,
 } from "../gridfigures.js";
 import { store } from "../store.js";
 import { TERMINAL } from "../status.js";
 import { readSessionBody, fillLearning } from "./learning.js";
 import { startLearning } from "./session.js";
+
+/* ------------------------------------------------------------------ remembered jobs */
+
+/** localStorage keys of the last sweep and study: `{id, plant}` (plant: the spec's key). */
+const LAST_JOB = { sweeps: "pidlab.lastSweep", robustness: "pidlab.lastRobustness" };
+const ACTIVE = new Set(["queued", "running"]);
+/** Until `restoreGrids()`: the boot's plant loads clear the panels but keep the memory. */
+let booting = true;
+
+function rememberJob(kind, id) {
+  try {
+    if (id) localStorage.setItem(LAST_JOB[kind], JSON.stringify({ id, plant: specKey(store.get("plantSpec")) }));
+    else localStorage.removeItem(LAST_JOB[kind]);
+  } catch {
+    /* storage blocked: a reload starts empty */
+  }
+}
+
+function rememberedJob(kind) {
+  try {
+    const job = JSON.parse(localStorage.getItem(LAST_JOB[kind]) || "null");
+    return job && typeof job.id === "string" ? job : null;
+  } catch {
+    return null;
+  }
+}
+
+/**
+ * After a reload: show the last sweep and study again (call once the Lab's plant is settled).
+ * One made on another plant, or that the server no longer has (deleted, another server), is
+ * forgotten quietly; any other failure leaves the panel empty and the memory as it was.
+ */
+export async function restoreGrids() {
+  const jobs = { sweeps: rememberedJob("sweeps"), robustness: rememberedJob("robustness") };
+  booting = false;
+  const here = specKey(store.get("plantSpec"));
+  await Promise.all(Object.entries(jobs).map(async ([kind, job]) => {
+    if (!job) return;
+    if (job.plant !== here) {
+      rememberJob(kind, null);
+      return;
+    }
+    let doc;
+    try {
+      doc = await api.grid(kind, job.id);
+    } catch (err) {
+      if (err.status === 404 || err.status === 403) rememberJob(kind, null);
+      return;
+    }
+    if (specKey(store.get("plantSpec")) !== here) return; // the plant changed meanwhile
+    if (kind === "sweeps") {
+      if (sweep || !Array.isArray(doc.axes) || doc.axes.length !== 2) return;
+      showSweep(doc);
+    } else if (!robust) {
+      showRobust({ id: doc.id, doc, total: doc.n_units });
+    }
+  }));
+  document.documentElement.dataset.gridsRestored = "true";
+}
 
 /* ------------------------------------------------------------------ sweep: state and form */
 
@@ -90,8 +154,10 @@ function buildSweepForm(doc) {
   const m = $("[data-sweep-metric]");
   replace(m, metrics.map((x) => h("option", { value: x.key }, x.label)));
   if (sweep && sweep.stream) sweep.stream.close();
+  if (sweep && !booting) rememberJob("sweeps", null); // another plant: the sweep leaves the screen
   sweep = null;
   setSweepIdle("");
+  buildGrid();
   drawSweep();
 }
 
@@ -103,7 +169,8 @@ function currentMetric() {
 function drawSweep() {
   const el = plotEl();
   const metric = currentMetric();
-  show(el, (t) => heatmapFigure(sweep, metric, t));
+  drawHeatmap(metric);
+  labelGrid(metric);
   const summary = $('[data-summary="sweep"]');
   if (!sweep) {
     summary.textContent = "";
@@ -115,13 +182,33 @@ function drawSweep() {
   const best = ok.reduce((a, r) => (a === null || metric.value(r) < metric.value(a) ? r : a), null);
   summary.textContent = `${rows.length} of ${sweep.total} points; ${diverged} diverged.` +
     (best ? ` Lowest ${metric.label}: ${fmt(metric.value(best))} at ${sweep.axes.map((a, k) => `${a.label} = ${fmt(best.coords[k])}`).join(", ")}.` : "");
-  if (el.on && !el.dataset.sweepClick) {
-    el.dataset.sweepClick = "1";
-    el.on("plotly_click", (ev) => {
-      const pt = ev && ev.points && ev.points[0];
-      if (pt && sweep) openPoint(Math.round(pt.x), Math.round(pt.y));
-    });
-  }
+  hookClick(el);
+}
+
+/** The heat map, the keyboard grid's cell outlined while the grid has focus. */
+function drawHeatmap(metric = currentMetric()) {
+  const el = plotEl();
+  show(el, (t) => {
+    // Plotly sets up the element's events as it draws (also when it arrives late, or after a
+    // purge dropped them): hook the click once that is done.
+    queueMicrotask(() => hookClick(el));
+    return heatmapFigure(sweep, metric, t, gridFocused ? cursor : null);
+  });
+}
+
+function onCellClick(ev) {
+  const pt = ev && ev.points && ev.points[0];
+  if (!pt || !sweep) return;
+  const ix = Math.round(pt.x);
+  const iy = Math.round(pt.y);
+  moveCursor({ ix, iy }, false);
+  openPoint(ix, iy);
+}
+
+function hookClick(el) {
+  if (!el.on || !el.removeListener) return;
+  el.removeListener("plotly_click", onCellClick);
+  el.on("plotly_click", onCellClick);
 }
 
 const redraw = coalesce(drawSweep, 250);
@@ -177,23 +264,41 @@ async function runSweep() {
     setSweepIdle("");
     return;
   }
-  const doc = await api.grid("sweeps", created.id);
+  rememberJob("sweeps", created.id);
+  try {
+    showSweep(await api.grid("sweeps", created.id));
+  } catch (e) {
+    err.textContent = e.message;
+    setSweepIdle("");
+  }
+}
+
+/** Put a sweep document on screen (a new one, or the last one after a reload); follow it while it runs. */
+function showSweep(doc) {
+  if (sweep && sweep.stream) sweep.stream.close();
   const label = (path) => (paths.find((p) => p.path === path) || { label: path }).label;
   sweep = {
-    id: created.id, base, total: doc.n_points, rows: new Map(),
-    axes: doc.axes.map((a, k) => ({ path: axes[k].path, label: label(axes[k].path), values: a.values })),
+    id: doc.id, base: doc.request.base, total: doc.n_points, rows: new Map(),
+    axes: doc.axes.map((a) => ({ path: a.path, label: label(a.path), values: a.values })),
   };
   for (const r of doc.rows || []) sweep.rows.set(r.index, r);
-  $("[data-sweep-cancel]").disabled = false;
   for (const fmtName of ["csv", "parquet"]) {
     const a = $(`[data-sweep-export="${fmtName}"]`);
-    a.href = api.gridExportUrl("sweeps", created.id, fmtName);
+    a.href = api.gridExportUrl("sweeps", doc.id, fmtName);
     a.hidden = true;
   }
+  buildGrid();
+  const mine = sweep;
+  if (!ACTIVE.has(doc.status)) {
+    finishSweep(mine, doc.status, doc.reason);
+    return;
+  }
+  $("[data-sweep-run]").disabled = true;
+  $("[data-sweep-cancel]").disabled = false;
+  delete $("[data-sweep-form]").dataset.sweepDone;
   progress();
   drawSweep();
-  const mine = sweep;
-  mine.stream = openGridStream("sweeps", created.id, {
+  mine.stream = openGridStream("sweeps", doc.id, {
     onPoint: (row) => {
       if (sweep !== mine) return;
       mine.rows.set(row.index, row);
@@ -246,6 +351,112 @@ async function openPoint(ix, iy) {
   await startLearning();
 }
 
+/* ------------------------------------------------------------------ sweep: keyboard grid */
+
+// The heat map's cells mirrored as an ARIA grid: a table for screen readers (visually hidden;
+// the heat map is its picture) whose one cell in the Tab order is the cursor (a roving
+// tabindex). The arrows move it as the cells are drawn (up is the y axis upwards), Enter or
+// Space opens that point exactly as a click on the cell does. While the grid has focus the
+// heat map outlines the cursor's cell and the line under the figure names it.
+const gridEl = () => $("[data-sweep-grid]");
+let cursor = { ix: 0, iy: 0 };
+let gridFocused = false;
+
+const cellAt = ({ ix, iy }) => gridEl().querySelector(`td[data-ix="${ix}"][data-iy="${iy}"]`);
+
+/** A row per y value, top row the highest (as drawn), a cell per x value. */
+function buildGrid() {
+  const host = gridEl();
+  gridFocused = false;
+  if (!sweep) {
+    replace(host);
+    host.hidden = true;
+    cursorLine();
+    return;
+  }
+  const [ax, ay] = sweep.axes;
+  cursor = { ix: 0, iy: ay.values.length - 1 };
+  const rows = [];
+  for (let iy = ay.values.length - 1; iy >= 0; iy--) {
+    rows.push(h("tr", {},
+      h("th", { attrs: { scope: "row" } }, `${ay.label} = ${fmt(ay.values[iy])}`),
+      ax.values.map((_, ix) => h("td", { tabIndex: -1, attrs: { role: "gridcell" }, dataset: { ix: String(ix), iy: String(iy) } }))));
+  }
+  replace(host, h("table", { attrs: { role: "grid", "aria-label": "Sweep points", "aria-describedby": "sw-grid-hint" } },
+    h("thead", {}, h("tr", {}, h("td", {}), ax.values.map((v) => h("th", { attrs: { scope: "col" } }, `${ax.label} = ${fmt(v)}`)))),
+    h("tbody", {}, rows)));
+  host.hidden = false;
+}
+
+/** Each cell's name (its coordinates and what it holds under the current metric); the cursor tabbable. */
+function labelGrid(metric = currentMetric()) {
+  if (!sweep) return;
+  for (const td of gridEl().querySelectorAll("td[data-ix]")) {
+    const ix = Number(td.dataset.ix);
+    const iy = Number(td.dataset.iy);
+    // The cell's text is its accessible name (a screen reader says it as the cell gets focus);
+    // no aria-label, so that a field's label ("η (learning rate)") names only the field.
+    const label = cellLabel(sweep, metric, ix, iy);
+    if (td.textContent !== label) td.textContent = label;
+    td.tabIndex = ix === cursor.ix && iy === cursor.iy ? 0 : -1;
+  }
+  cursorLine();
+}
+
+function cursorLine() {
+  const line = $("[data-sweep-cursor]");
+  line.textContent = gridFocused && sweep
+    ? `${cellLabel(sweep, currentMetric(), cursor.ix, cursor.iy)}. Enter opens it in the Lab.` : "";
+}
+
+function moveCursor(next, focus) {
+  const cell = sweep && cellAt(next);
+  if (!cell) return;
+  const old = cellAt(cursor);
+  if (old) old.tabIndex = -1;
+  cursor = { ix: next.ix, iy: next.iy };
+  cell.tabIndex = 0;
+  if (focus) cell.focus();
+  drawHeatmap();
+  cursorLine();
+}
+
+function onGridKey(ev) {
+  const td = ev.target.closest("td[data-ix]");
+  if (!td || !sweep) return;
+  const at = { ix: Number(td.dataset.ix), iy: Number(td.dataset.iy) };
+  if (ev.key === "Enter" || ev.key === " ") {
+    ev.preventDefault();
+    if (!ev.repeat) openPoint(at.ix, at.iy);
+    return;
+  }
+  const [ax, ay] = sweep.axes;
+  const next = moveCell(at, ev.key, ax.values.length, ay.values.length, ev.ctrlKey || ev.metaKey);
+  if (!next) return;
+  ev.preventDefault();
+  moveCursor(next, true);
+}
+
+function initGrid() {
+  const host = gridEl();
+  host.addEventListener("keydown", onGridKey);
+  host.addEventListener("focusin", (ev) => {
+    const td = ev.target.closest("td[data-ix]");
+    if (!td) return;
+    const at = { ix: Number(td.dataset.ix), iy: Number(td.dataset.iy) };
+    const was = gridFocused;
+    gridFocused = true;
+    // A key's move has already drawn its cell; Tab (or a click) into the grid draws here.
+    if (!was || at.ix !== cursor.ix || at.iy !== cursor.iy) moveCursor(at, false);
+  });
+  host.addEventListener("focusout", (ev) => {
+    if (ev.relatedTarget && host.contains(ev.relatedTarget)) return;
+    gridFocused = false;
+    drawHeatmap();
+    cursorLine();
+  });
+}
+
 /* ------------------------------------------------------------------ robustness */
 
 let robust = null; // {id, doc, stream}
@@ -272,6 +483,7 @@ function buildRobustForm(doc) {
   parts.push(input("samples", "Samples", 100, "samples"));
   replace(host, parts);
   if (robust && robust.stream) robust.stream.close();
+  if (robust && !booting) rememberJob("robustness", null); // another plant: the study leaves the screen
   robust = null;
   drawRobust();
   offerRobust(store.get("session"));
@@ -337,10 +549,27 @@ async function runRobust() {
     offerRobust(doc);
     return;
   }
-  const mine = { id: created.id, doc: { status: "running", rows: [] }, total: created.n_units };
+  rememberJob("robustness", created.id);
+  showRobust({ id: created.id, doc: { status: "running", rows: [] }, total: created.n_units });
+}
+
+/**
+ * Put a study on screen (`mine`: `{id, doc, total}`; a new one, or the last one after a
+ * reload) and follow it over its stream while it runs.
+ */
+function showRobust(mine) {
+  if (robust && robust.stream) robust.stream.close();
   robust = mine;
+  const form = $("[data-robust-form]");
+  if (!ACTIVE.has(mine.doc.status)) {
+    drawRobust();
+    finishRobust(mine.doc.status, mine.doc.done_units ?? mine.doc.rows.length, mine.total, mine.doc.reason);
+    return;
+  }
+  delete form.dataset.robustDone;
+  $("[data-robust-run]").disabled = true;
   $("[data-robust-cancel]").disabled = false;
-  $("[data-robust-status]").textContent = `0 / ${mine.total} samples`;
+  drawRobust();
   const refresh = async () => {
     try {
       const d = await api.grid("robustness", mine.id);
@@ -353,22 +582,31 @@ async function runRobust() {
   };
   const throttled = coalesce(refresh, 1000);
   const seen = new Set();
-  mine.stream = openGridStream("robustness", created.id, {
+  const count = () => {
+    $("[data-robust-status]").textContent = `${seen.size} / ${mine.total} samples`;
+  };
+  for (const row of mine.doc.rows || []) seen.add(row.sample);
+  count();
+  mine.stream = openGridStream("robustness", mine.id, {
     onPoint: (row) => {
       if (robust !== mine) return;
       seen.add(row.sample);
-      $("[data-robust-status]").textContent = `${seen.size} / ${mine.total} samples`;
+      count();
       throttled();
     },
     onEnd: async (frame) => {
       if (robust !== mine) return;
       await refresh();
-      $("[data-robust-cancel]").disabled = true;
-      $("[data-robust-status]").textContent = `${frame.status}: ${frame.done} / ${frame.n_units} samples${frame.reason ? ` — ${frame.reason}` : ""}`;
-      $("[data-robust-form]").dataset.robustDone = frame.status;
-      offerRobust(store.get("session"));
+      finishRobust(frame.status, frame.done, frame.n_units, frame.reason);
     },
   });
+}
+
+function finishRobust(status, done, total, reason) {
+  $("[data-robust-cancel]").disabled = true;
+  $("[data-robust-status]").textContent = `${status}: ${done} / ${total} samples${reason ? ` — ${reason}` : ""}`;
+  $("[data-robust-form]").dataset.robustDone = status;
+  offerRobust(store.get("session"));
 }
 
 function pct(v) {
@@ -435,6 +673,7 @@ export function initSweeps() {
   });
   $("[data-sweep-cancel]").addEventListener("click", cancelSweep);
   $("[data-sweep-metric]").addEventListener("change", drawSweep);
+  initGrid();
   $("[data-robust-form]").addEventListener("submit", (ev) => {
     ev.preventDefault();
     runRobust();
