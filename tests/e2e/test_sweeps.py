@@ -157,14 +157,51 @@ def test_keyboard_opens_a_sweep_point_as_a_click_does_and_a_reload_keeps_the_swe
                          ".length === 4 }")
     assert _heat(pg) == heat
     expect(pg.locator("[data-sweep-status]")).to_have_text("finished: 4 / 4 points")
+    # The restored heat map (drawn once Plotly arrived, after the page was ready) takes clicks
+    # before anything else redrew it.
+    x, y = _cell_center(pg, 1, 1, 2, 2)
+    pg.mouse.click(x, y)
+    clicked = _session_after(pg, by_click["id"])  # the reload reopened by_click
+    assert clicked["request"]["eta"] == xs[1]
+    assert clicked["request"]["weights"]["W_P"][1] == ys[1]
     cell = _tab_to_grid(pg)
-    assert (cell["ix"], cell["iy"]) == (0, 1)
+    assert (cell["ix"], cell["iy"]) == (1, 1)  # the click moved the grid's cursor there
     pg.keyboard.press("ArrowDown")
     pg.keyboard.press(" ")  # Space opens it too
-    by_space = _session_after(pg, by_click["id"])  # the reload reopened by_click
-    assert by_space["request"]["eta"] == xs[0]
+    by_space = _session_after(pg, clicked["id"])
+    assert by_space["request"]["eta"] == xs[1]
     assert by_space["request"]["weights"]["W_P"][1] == ys[0]
     assert rec.page_errors == [] and rec.console_errors == []
+
+
+def test_cells_still_open_after_a_plant_change(page: tuple[Page, Recorder]) -> None:
+    """Another plant empties the heat map (Plotly purges the element and its event hooks);
+    back on the first plant, a new sweep's cells open again (on main they did not)."""
+    pg, rec = page
+
+    def run_sweep() -> None:
+        pg.get_by_label("Max episodes").fill("2")
+        _axis(pg, 0, "eta", "lin", 0.5, 1, 2)
+        _axis(pg, 1, "weights.W_P.1", "lin", 1000, 2000, 1)
+        pg.get_by_role("button", name="Run sweep").click()
+        pg.wait_for_function("() => document.querySelector('[data-sweep-form]').dataset.sweepDone"
+                             " === 'finished' && window.pidlab.sweepState()?.done === 2",
+                             timeout=120_000)
+
+    run_sweep()
+    pg.locator("#plant-select").select_option("quadruple-tank")
+    pg.wait_for_function("() => window.pidlab.sweepState() === null")
+    pg.locator("#plant-select").select_option("catamaran")
+    pg.wait_for_function("() => window.pidlab.store.get('plantSpec') === 'catamaran'"
+                         " && window.pidlab.store.get('plant').outputs.length === 2")
+    run_sweep()
+    pg.wait_for_function("() => document.querySelector('[data-plot=sweep]').data?.[0].z.flat()"
+                         ".filter(v => v !== null).length === 2")
+    x, y = _cell_center(pg, 0, 0, 2, 1)
+    pg.mouse.click(x, y)
+    expect(pg.locator("[data-sweep-status]")).to_have_text(
+        re.compile(r"^Opened η \(learning rate\) = 0\.5, "))
+    assert rec.page_errors == []
 
 
 def test_sweep_heat_map_divergence_and_open_a_cell(page: tuple[Page, Recorder],
