@@ -195,7 +195,7 @@ async function main() {
   const last = rememberedSession();
   if (last) await openSession(last, { quiet: true });
   // ... and the last sweep and robustness study (fetched while the page gets ready).
-  restoreGrids().catch(() => {});
+  restoreGrids().catch((err) => console.error("restoring the last sweep or study:", err));
   document.documentElement.dataset.ready = "true";
   performance.mark("pidlab:ready");
   loadPlotly();
