@@ -175,7 +175,8 @@ class SessionRun:
         self.learner = learning.Learner(plant, self.scenario, pid,
                                         self.law, learning.StopRule(max_episodes, tolerance, patience),
                                         integral_start=self.conventions["integral_start"],
-                                        derivative=self.conventions["derivative"])
+                                        derivative=self.conventions["derivative"],
+                                        gain_points=FRAME_POINTS)
         self.convergence = learning.convergence(
             *self.gradient.convergence_pair(plant, self.scenario.u0), eta)
         self.request = {

@@ -30,6 +30,9 @@ EQ21_LABEL = ("eq. 21 is the paper's condition for correcting the output with un
 #: An episode whose cost exceeds this multiple of the first episode's cost has diverged.
 COST_BLOWUP = 1e4
 FRAME_POINTS = 300
+#: The key of a stored episode frame holding the gains at its samples (the last key; the
+#: stream sends them in the ``step`` frames and cuts them off the ``episode`` frame).
+SAMPLE_GAINS = "sample_gains"
 
 
 @dataclass(frozen=True)
@@ -54,8 +57,14 @@ class EpisodeRecord:
         return {"index": self.index, "cost": self.cost, "gains": self.gains.to_dict()}
 
     def to_frame(self, max_points: int = FRAME_POINTS) -> dict[str, Any]:
-        """The WebSocket ``episode`` frame (trajectory decimated)."""
-        return {"type": "episode", **self.to_dict(), **self.trajectory.to_dict(max_points)}
+        """The WebSocket ``episode`` frame (trajectory decimated) as stored: when the
+        episode recorded them, its last key :data:`SAMPLE_GAINS` holds the gains at the
+        frame's samples (``{"Kp", "Ki", "Kd"}``, each (m, p, q)), for the step frames."""
+        frame = {"type": "episode", **self.to_dict(), **self.trajectory.to_dict(max_points)}
+        at = self.trajectory.gains_at(max_points)
+        if at is not None:
+            frame[SAMPLE_GAINS] = at
+        return frame
 
 
 def convergence(jacobian_true: np.ndarray, jacobian_est: np.ndarray, eta: float) -> dict[str, Any]:
@@ -132,8 +141,10 @@ class Learner:
 
     def __init__(self, plant: Plant, scenario: Scenario, pid: Controller, law: LearningLaw,
                  rule: StopRule, *, integral_start: str = "control_start",
-                 derivative: str = "error") -> None:
+                 derivative: str = "error", gain_points: int | None = None) -> None:
         self.plant = plant
+        #: keep each episode's gains at this many display samples (None: none kept)
+        self.gain_points = gain_points
         #: the engine's conventions (see :func:`pidlab.core.simulate.simulate`)
         self.integral_start = integral_start
         self.derivative = derivative
@@ -170,7 +181,8 @@ class Learner:
                 return
             entering = self.gains
             limit = COST_BLOWUP * first_cost if first_cost else np.inf
-            traj = self._episode.run(entering, learn=True, cost_limit=limit)
+            traj = self._episode.run(entering, learn=True, cost_limit=limit,
+                                     gain_points=self.gain_points)
             learned = traj.gains if traj.gains is not None else entering
             gains_ok = all(np.isfinite(m).all() for m in (learned.Kp, learned.Ki, learned.Kd))
             if traj.diverged or not gains_ok or not np.isfinite(traj.cost):

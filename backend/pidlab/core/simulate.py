@@ -77,6 +77,25 @@ class Trajectory:
     u0: np.ndarray
     #: The PID gains at the end of the episode (the learned ones when learning).
     gains: Gains | None = None
+    #: (3, m, p, q): K_P, K_I, K_D at the samples ``decimation(N, sample_points)`` keeps
+    #: (the display samples of :meth:`to_dict`), each after that sample's learning update;
+    #: None when not asked for (:meth:`Episode.run`'s ``gain_points``).
+    sample_gains: np.ndarray | None = None
+    sample_points: int | None = None
+
+    def gains_at(self, max_points: int) -> dict[str, np.ndarray] | None:
+        """``{"Kp", "Ki", "Kd"}``, each (m, p, q): the gains at the samples
+        ``to_dict(max_points)`` keeps, single precision like them (double where a gain is
+        beyond single precision's range); None unless the episode recorded exactly those
+        samples (it ran to its end, with ``gain_points`` = ``max_points``)."""
+        g = self.sample_gains
+        if g is None or self.sample_points != max_points or self.diverged:
+            return None
+        if g.shape[1] != kept_samples(self.t.shape[0], max_points).shape[0]:
+            return None
+        single = g.astype(np.float32)
+        out = single if np.isfinite(single).all() else g
+        return {"Kp": out[0], "Ki": out[1], "Kd": out[2]}
 
     def to_dict(self, max_points: int | None = None) -> dict[str, Any]:
         """``{"t", "y", "u"}``: full resolution, or for display (``max_points`` given)
@@ -95,6 +114,13 @@ def decimation(n: int, max_points: int) -> np.ndarray | slice:
     if n <= max_points:
         return slice(None)
     return np.unique(np.linspace(0, n - 1, max_points).round().astype(int))
+
+
+def kept_samples(n: int, max_points: int) -> np.ndarray:
+    """The sample indices :func:`decimation` keeps, as an int64 array (the engine's ``keep``)."""
+    idx = decimation(n, max_points)
+    kept = np.arange(n) if isinstance(idx, slice) else idx
+    return np.ascontiguousarray(kept, dtype=np.int64)
 
 
 def lqr_target(plant: Plant, scenario: Scenario) -> tuple[np.ndarray, np.ndarray]:
@@ -220,8 +246,12 @@ class Episode:
         self._times = scenario.times()
 
     def run(self, gains: Gains | None = None, learn: bool = False,
-            cost_limit: float = np.inf) -> Trajectory:
+            cost_limit: float = np.inf, gain_points: int | None = None) -> Trajectory:
         """One episode from ``gains`` (default: the controller's); see :func:`simulate`.
+
+        ``gain_points``: also keep the gains at the samples a display of at most that many
+        points keeps (:attr:`Trajectory.sample_gains`); the engine copies them at those
+        samples only, so a long episode records no more than ``gain_points`` of them.
 
         A controller with a loop of its own (``simulate``, e.g. the LQG's observer) runs
         there, with the same scenario, cost weights, guard and conventions."""
@@ -238,8 +268,11 @@ class Episode:
         limits = engine.Limits(float(limit), float(min(cost_limit, 1e300)))
         working = engine.WorkingGains.copy_of(g.Kp, g.Ki, g.Kd)
         N = self._times.shape[0]
-        record = engine.Record(np.zeros((N, self.plant.n_outputs)),
-                               np.zeros((N, self.plant.n_inputs)))
+        p, q = self.plant.n_inputs, self.plant.n_outputs
+        record = engine.Record(np.zeros((N, q)), np.zeros((N, p)))
+        if gain_points is not None:
+            keep = kept_samples(N, gain_points)
+            record = record._replace(keep=keep, G=np.zeros((3, keep.shape[0], p, q)))
         status, k_end, cost = engine.run_episode(self._plant, self._signals, self._law, learning,
                                                  self._conventions, limits, working, record)
         reason = ""
@@ -253,6 +286,8 @@ class Episode:
             cost=cost if np.isfinite(cost) else float("nan"),
             diverged=status != EpisodeStatus.OK, reason=reason, k_on=scenario.k_on,
             u0=scenario.u0, gains=Gains(working.Kp, working.Ki, working.Kd),
+            sample_gains=record.G if gain_points is not None else None,
+            sample_points=gain_points,
         )
 
 

@@ -145,8 +145,22 @@ class WorkingGains(NamedTuple):
         return cls(*(np.array(m, dtype=float, order="C", copy=True) for m in (Kp, Ki, Kd)))
 
 
+#: No samples' gains kept (:class:`Record`'s defaults): nothing recorded, nothing allocated.
+_KEEP_NONE = np.zeros(0, dtype=np.int64)
+_GAINS_NONE = np.zeros((3, 0, 0, 0))
+
+
 class Record(NamedTuple):
-    """Buffers the loop fills: measured outputs ``Y`` (N, q) and applied inputs ``U`` (N, p)."""
+    """Buffers the loop fills: measured outputs ``Y`` (N, q) and applied inputs ``U`` (N, p).
+
+    ``keep`` (m,) int64, increasing sample indices, and ``G`` (3, m, p, q): at sample
+    ``keep[j]`` the loop copies the working gains K_P, K_I, K_D (after that sample's
+    learning update, the gains its control law used) to ``G[0, j]``, ``G[1, j]``,
+    ``G[2, j]``. The defaults keep none. Recording only reads the gains: the episode's
+    numbers are the same with or without it.
+    """
 
     Y: np.ndarray
     U: np.ndarray
+    keep: np.ndarray = _KEEP_NONE
+    G: np.ndarray = _GAINS_NONE

@@ -11,6 +11,7 @@ W_P, W_I, W_D diagonal weights (here their (q,) diagonals), Ĵ the estimated Jac
     measurement_difference  e_d = −Δy/Δt, the option of differentiating the measurement
     stage_cost     C_P + C_I + C_D                              eqs. 23-25
     learn          ΔK = η Ĵᵀ W e(t_{n+1}) eᵀ(t_n), for P, I, D   eqs. 27, 29, 31
+    keep_gains     a copy of K_P, K_I, K_D at a kept sample (no arithmetic)
     remember       the ring of the last L regressors ξ = (e, e_I, e_d) for the delayed law
     learn_delayed  ΔK = η Σ_t M_tᵀ W e(t_{n+1}) ξᵀ(t_{n+1−h_t}): horizon / impulse gradient
     control_law    u = u_base + K_P e + K_I e_I + K_D e_d (− K_x (x − x*)), saturated   eq. 22
@@ -107,6 +108,17 @@ def learn(gains, learning, e, eI, ed, e_prev, eI_prev, ed_prev, step):  # pragma
             Kp[a, b] += step[0, a] * e_prev[b]
             Ki[a, b] += step[1, a] * eI_prev[b]
             Kd[a, b] += step[2, a] * ed_prev[b]
+
+
+@njit(inline="always")
+def keep_gains(gains, G, j):  # pragma: no cover
+    """G[:, j] ← (K_P, K_I, K_D): the working gains at a kept sample (a copy, no arithmetic)."""
+    Kp, Ki, Kd = gains
+    for a in range(Kp.shape[0]):
+        for b in range(Kp.shape[1]):
+            G[0, j, a, b] = Kp[a, b]
+            G[1, j, a, b] = Ki[a, b]
+            G[2, j, a, b] = Kd[a, b]
 
 
 @njit(inline="always")

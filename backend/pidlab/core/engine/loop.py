@@ -5,6 +5,9 @@ At every sample t_k the loop measures, forms the errors, adds the stage cost and
 
     measure → e, e_I, e_d → cost (eqs. 23-25) → learn (eqs. 27/29/31) → u (eq. 22) → x⁺
 
+At the samples ``record.keep`` names (a session's display samples) the loop also copies
+the gains it used to ``record.G``; that reads the gains only, so no number changes.
+
 The cost and the learning law act from the sample after control start (they compare
 t_{n+1} with t_n); e_I is held while the command or the actuator is clipped
 (conditional integration). One loop is compiled per kind of plant dynamics
@@ -30,6 +33,7 @@ from pidlab.core.engine.equations import (
     control_law,
     error_difference,
     integral,
+    keep_gains,
     learn,
     learn_delayed,
     measure,
@@ -89,6 +93,9 @@ def _compile_loop(kind: type, source_key: int, conventions: Conventions, delayed
         cost = 0.0
         # the arrays the equations read, unpacked once
         H, noise, ref, dist, Y, U = plant.H, signals.noise, signals.ref, signals.dist, record.Y, record.U
+        keep, G = record.keep, record.G
+        n_keep = keep.shape[0]
+        j_keep = 0  # the next kept sample whose gains are copied to G
         u_lo, u_hi, u0 = plant.u_lo, plant.u_hi, signals.u0
         W_P, W_I, W_D = learning.W_P, learning.W_I, learning.W_D
         div, cost_limit = limits.divergence, limits.cost
@@ -128,6 +135,9 @@ def _compile_loop(kind: type, source_key: int, conventions: Conventions, delayed
             else:
                 for a in range(p):
                     u[a] = u0[a]
+            if j_keep < n_keep and keep[j_keep] == k:
+                keep_gains(gains, G, j_keep)
+                j_keep += 1
             status, at_range = actuate(u, dist, k, u_lo, u_hi, div, U)
             if status != EpisodeStatus.OK:
                 return status, k, cost
