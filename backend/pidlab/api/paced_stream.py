@@ -365,7 +365,7 @@ async def stream_paced(websocket: WebSocket, manager: SessionManager, session_id
             continue
         if not control.pace.instant or control.paused:  # else no need to read the frame
             await pacer.steps(index, orjson.loads(text))
-        await pacer.send(text)
+        await pacer.send(pacing.episode_text(text))
     # the end: what the store has now (the manager commits the end before announcing it)
     if live is not None:
         row = await run_in_threadpool(store.get, session_id)

@@ -410,5 +410,7 @@ def warmup() -> None:
             # the delayed-regressor loop too (horizon and impulse gradients): one tap at lag 1
             law = replace(run.law, taps=(np.array([1]), run.law.jacobian[None]))
             for _ in learning.Learner(run.plant, run.scenario, run.learner.pid, law,
-                                      learning.StopRule(1), **conventions):
+                                      learning.StopRule(1),
+                                      integral_start=conventions["integral_start"],
+                                      derivative=conventions["derivative"]):
                 pass

@@ -28,6 +28,7 @@ from dataclasses import dataclass
 from typing import Any
 
 from pidlab.core.errors import ParameterError
+from pidlab.core.learning import SAMPLE_GAINS
 from pidlab.encoding import dumps
 
 #: Step frames per second of wall time while an episode is delivered (fewer when the
@@ -145,7 +146,28 @@ def chunks(n_samples: int, wall: float) -> list[tuple[int, int]]:
 
 def step_frame(episode: int, traj: dict[str, Any], e: list[list[float]], a: int, b: int,
                n: int) -> str:
-    """One ``step`` frame: samples ``a:b`` of episode ``episode`` (``n`` samples in all)."""
-    return dumps({"type": "step", "episode": episode, "start": a, "n": n,
-                  "t": traj["t"][a:b], "y": traj["y"][a:b], "u": traj["u"][a:b],
-                  "e": e[a:b]}).decode()
+    """One ``step`` frame: samples ``a:b`` of episode ``episode`` (``n`` samples in all).
+
+    With the stored frame's per-sample gains (a learning episode's, :data:`SAMPLE_GAINS`)
+    it carries ``gains``: ``{"Kp", "Ki", "Kd"}``, each the ``b − a`` matrices at its samples.
+    """
+    frame = {"type": "step", "episode": episode, "start": a, "n": n,
+             "t": traj["t"][a:b], "y": traj["y"][a:b], "u": traj["u"][a:b], "e": e[a:b]}
+    gains = traj.get(SAMPLE_GAINS)
+    if isinstance(gains, dict) and all(len(gains.get(k) or ()) == n for k in _GAIN_NAMES):
+        frame["gains"] = {k: gains[k][a:b] for k in _GAIN_NAMES}
+    return dumps(frame).decode()
+
+
+_GAIN_NAMES = ("Kp", "Ki", "Kd")
+#: How a stored episode frame's per-sample gains begin: its last key (``to_frame``), and
+#: nowhere else in a frame (its other keys are fixed names, its values numbers).
+_SAMPLE_GAINS_AT = f',"{SAMPLE_GAINS}":'
+
+
+def episode_text(stored: str) -> str:
+    """The ``episode`` frame as sent, from the frame as stored: without the per-sample
+    gains (the step frames carry them), so the frame is the one docs/api.md lists. Any
+    other frame (and an episode frame stored before they were kept) is returned as is."""
+    at = stored.rfind(_SAMPLE_GAINS_AT)
+    return stored if at < 0 else stored[:at] + "}"

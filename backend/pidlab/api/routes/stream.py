@@ -1,4 +1,8 @@
-"""``/api/sessions/{id}/stream``: episode frames over a WebSocket, then one ``end`` frame."""
+"""``/api/sessions/{id}/stream``: episode frames over a WebSocket, then one ``end`` frame.
+
+Episode frames are stored with the gains at their samples for the paced stream's step
+frames (``pacing.episode_text``); this stream sends them without.
+"""
 
 from __future__ import annotations
 
@@ -16,6 +20,7 @@ from pidlab.api.middleware import IDENTITY_SCOPE_KEY
 from pidlab.core.errors import ParameterError
 from pidlab.service.hub import Hub, StreamLimit, Subscriber, SubscriberDropped
 from pidlab.service.identity import Identity
+from pidlab.service.pacing import episode_text
 from pidlab.service.sessions import SessionManager, end_frame
 from pidlab.service.settings import Settings
 
@@ -89,7 +94,7 @@ async def _replay(websocket: WebSocket, manager: SessionManager, session_id: str
         for _, text in page:
             if gone.done():
                 raise _ClientGone
-            await _send(websocket, text, timeout)
+            await _send(websocket, episode_text(text), timeout)
 
 
 async def _next(sub: Subscriber, gone: asyncio.Task[None]) -> tuple[str, bool]:
@@ -179,7 +184,7 @@ async def _stream_live(websocket: WebSocket, manager: SessionManager, session_id
         for text in backlog:
             if gone.done():
                 return
-            await _send(websocket, text, timeout)
+            await _send(websocket, episode_text(text), timeout)
         while True:
             try:
                 text, is_end = await _next(sub, gone)
@@ -190,7 +195,7 @@ async def _stream_live(websocket: WebSocket, manager: SessionManager, session_id
                            "reconnect to catch up",
                 )
                 return
-            await _send(websocket, text, timeout)
+            await _send(websocket, text if is_end else episode_text(text), timeout)
             if is_end:
                 await websocket.close()
                 return
