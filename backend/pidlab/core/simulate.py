@@ -272,7 +272,7 @@ class Episode:
         record = engine.Record(np.zeros((N, q)), np.zeros((N, p)))
         if gain_points is not None:
             keep = kept_samples(N, gain_points)
-            record = record._replace(keep=keep, G=np.zeros((3, keep.shape[0], p, q)))
+            record = record._replace(keep=keep, G=np.zeros((3, keep.shape[0], p * q)))
         status, k_end, cost = engine.run_episode(self._plant, self._signals, self._law, learning,
                                                  self._conventions, limits, working, record)
         reason = ""
@@ -286,7 +286,8 @@ class Episode:
             cost=cost if np.isfinite(cost) else float("nan"),
             diverged=status != EpisodeStatus.OK, reason=reason, k_on=scenario.k_on,
             u0=scenario.u0, gains=Gains(working.Kp, working.Ki, working.Kd),
-            sample_gains=record.G if gain_points is not None else None,
+            sample_gains=(record.G.reshape(3, -1, p, q) if gain_points is not None
+                          else None),
             sample_points=gain_points,
         )
 

@@ -147,16 +147,17 @@ class WorkingGains(NamedTuple):
 
 #: No samples' gains kept (:class:`Record`'s defaults): nothing recorded, nothing allocated.
 _KEEP_NONE = np.zeros(0, dtype=np.int64)
-_GAINS_NONE = np.zeros((3, 0, 0, 0))
+_GAINS_NONE = np.zeros((3, 0, 0))
 
 
 class Record(NamedTuple):
     """Buffers the loop fills: measured outputs ``Y`` (N, q) and applied inputs ``U`` (N, p).
 
-    ``keep`` (m,) int64, increasing sample indices, and ``G`` (3, m, p, q): at sample
+    ``keep`` (m,) int64, increasing sample indices, and ``G`` (3, m, p q): at sample
     ``keep[j]`` the loop copies the working gains K_P, K_I, K_D (after that sample's
-    learning update, the gains its control law used) to ``G[0, j]``, ``G[1, j]``,
-    ``G[2, j]``. The defaults keep none. Recording only reads the gains: the episode's
+    learning update, the gains its control law used), row by row, to ``G[0, j]``,
+    ``G[1, j]``, ``G[2, j]`` (reshape ``G`` to (3, m, p, q) to read them as matrices).
+    The defaults keep none. Recording only reads the gains: the episode's
     numbers are the same with or without it.
     """
 

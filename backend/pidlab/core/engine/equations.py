@@ -111,14 +111,15 @@ def learn(gains, learning, e, eI, ed, e_prev, eI_prev, ed_prev, step):  # pragma
 
 
 @njit(inline="always")
-def keep_gains(gains, G, j):  # pragma: no cover
-    """G[:, j] ← (K_P, K_I, K_D): the working gains at a kept sample (a copy, no arithmetic)."""
-    Kp, Ki, Kd = gains
-    for a in range(Kp.shape[0]):
-        for b in range(Kp.shape[1]):
-            G[0, j, a, b] = Kp[a, b]
-            G[1, j, a, b] = Ki[a, b]
-            G[2, j, a, b] = Kd[a, b]
+def keep_gains(Kp, Ki, Kd, G, j):  # pragma: no cover
+    """G[:, j] ← (K_P, K_I, K_D): the working gains at a kept sample (a copy, no arithmetic).
+
+    The gains come as flat (p q,) views of the (p, q) matrices, ``G`` is (3, m, p q).
+    """
+    for o in range(Kp.shape[0]):
+        G[0, j, o] = Kp[o]
+        G[1, j, o] = Ki[o]
+        G[2, j, o] = Kd[o]
 
 
 @njit(inline="always")

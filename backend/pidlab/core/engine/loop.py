@@ -6,7 +6,9 @@ At every sample t_k the loop measures, forms the errors, adds the stage cost and
     measure → e, e_I, e_d → cost (eqs. 23-25) → learn (eqs. 27/29/31) → u (eq. 22) → x⁺
 
 At the samples ``record.keep`` names (a session's display samples) the loop also copies
-the gains it used to ``record.G``; that reads the gains only, so no number changes.
+the gains it used to ``record.G``; that reads the gains only, so no number changes. The
+samples run in segments that end at the kept ones, so the per-sample loop carries no
+check for it (with nothing kept it is one segment, the loop as it was).
 
 The cost and the learning law act from the sample after control start (they compare
 t_{n+1} with t_n); e_I is held while the command or the actuator is clipped
@@ -95,69 +97,76 @@ def _compile_loop(kind: type, source_key: int, conventions: Conventions, delayed
         H, noise, ref, dist, Y, U = plant.H, signals.noise, signals.ref, signals.dist, record.Y, record.U
         keep, G = record.keep, record.G
         n_keep = keep.shape[0]
-        j_keep = 0  # the next kept sample whose gains are copied to G
+        # flat views of the working gains, for a cheap copy at the kept samples
+        Kp_flat, Ki_flat, Kd_flat = (gains.Kp.reshape(p * q), gains.Ki.reshape(p * q),
+                                     gains.Kd.reshape(p * q))
         u_lo, u_hi, u0 = plant.u_lo, plant.u_hi, signals.u0
         W_P, W_I, W_D = learning.W_P, learning.W_I, learning.W_D
         div, cost_limit = limits.divergence, limits.cost
-        for k in range(N):
-            status = measure(H, x, noise, k, div, y)
-            if status != EpisodeStatus.OK:
-                return status, k, cost
-            for i in range(q):
-                Y[k, i] = y[i]
-            tracking_error(ref, k, y, e)
-            if k == 0:  # no earlier sample: the first difference is zero
+        # The samples run in segments, each ending at a kept sample, whose gains are then
+        # copied: the sample loop itself is the same with or without recording.
+        start = 0
+        for j in range(n_keep + 1):
+            stop = keep[j] + 1 if j < n_keep else N
+            for k in range(start, stop):
+                status = measure(H, x, noise, k, div, y)
+                if status != EpisodeStatus.OK:
+                    return status, k, cost
                 for i in range(q):
-                    e_prev[i] = e[i]
+                    Y[k, i] = y[i]
+                tracking_error(ref, k, y, e)
+                if k == 0:  # no earlier sample: the first difference is zero
+                    for i in range(q):
+                        e_prev[i] = e[i]
+                        if derivative_on_measurement:
+                            y_prev[i] = y[i]
+                if k >= k_first:
+                    integral(e, eI_prev, dt, k == k_first, eI)
+                hold = False
+                if k >= k_on:
+                    if derivative_on_measurement:
+                        measurement_difference(y, y_prev, dt, ed)
+                    else:
+                        error_difference(e, e_prev, dt, ed)
+                    if k > k_on:
+                        cost += stage_cost(e, eI, ed, W_P, W_I, W_D)
+                        if not math.isfinite(cost):
+                            return EpisodeStatus.NON_FINITE, k, cost
+                        if cost > cost_limit:
+                            return EpisodeStatus.COST_LIMIT, k, cost
+                        if learning.enabled:
+                            if delayed:
+                                learn_delayed(gains, learning, e, eI, ed, ring, k, k_on, step)
+                            else:
+                                learn(gains, learning, e, eI, ed, e_prev, eI_prev, ed_prev, step)
+                    clipped = control_law(law, gains, e, eI, ed, x, u)
+                    hold = clipped and law.anti_windup
+                else:
+                    for a in range(p):
+                        u[a] = u0[a]
+                status, at_range = actuate(u, dist, k, u_lo, u_hi, div, U)
+                if status != EpisodeStatus.OK:
+                    return status, k, cost
+                if at_range and k >= k_on:
+                    hold = True  # the actuator saturated: no windup either
+                if hold:  # conditional integration: hold e_I while the input is clipped
+                    for i in range(q):
+                        eI[i] = 0.0 if k == k_first else eI_prev[i]
+                if delayed:  # noqa: SIM102 - alone, so numba prunes it (and ring) from the one-step loop
+                    if k >= k_on:
+                        remember(ring, k, e, eI, ed)
+                advance(plant.dynamics, x, u, dt, x_next)
+                for i in range(n):
+                    x[i] = x_next[i]
+                for i in range(q):
                     if derivative_on_measurement:
                         y_prev[i] = y[i]
-            if k >= k_first:
-                integral(e, eI_prev, dt, k == k_first, eI)
-            hold = False
-            if k >= k_on:
-                if derivative_on_measurement:
-                    measurement_difference(y, y_prev, dt, ed)
-                else:
-                    error_difference(e, e_prev, dt, ed)
-                if k > k_on:
-                    cost += stage_cost(e, eI, ed, W_P, W_I, W_D)
-                    if not math.isfinite(cost):
-                        return EpisodeStatus.NON_FINITE, k, cost
-                    if cost > cost_limit:
-                        return EpisodeStatus.COST_LIMIT, k, cost
-                    if learning.enabled:
-                        if delayed:
-                            learn_delayed(gains, learning, e, eI, ed, ring, k, k_on, step)
-                        else:
-                            learn(gains, learning, e, eI, ed, e_prev, eI_prev, ed_prev, step)
-                clipped = control_law(law, gains, e, eI, ed, x, u)
-                hold = clipped and law.anti_windup
-            else:
-                for a in range(p):
-                    u[a] = u0[a]
-            if j_keep < n_keep and keep[j_keep] == k:
-                keep_gains(gains, G, j_keep)
-                j_keep += 1
-            status, at_range = actuate(u, dist, k, u_lo, u_hi, div, U)
-            if status != EpisodeStatus.OK:
-                return status, k, cost
-            if at_range and k >= k_on:
-                hold = True  # the actuator saturated: no windup either
-            if hold:  # conditional integration: hold e_I while the input is clipped
-                for i in range(q):
-                    eI[i] = 0.0 if k == k_first else eI_prev[i]
-            if delayed:  # noqa: SIM102 - alone, so numba prunes it (and ring) from the one-step loop
-                if k >= k_on:
-                    remember(ring, k, e, eI, ed)
-            advance(plant.dynamics, x, u, dt, x_next)
-            for i in range(n):
-                x[i] = x_next[i]
-            for i in range(q):
-                if derivative_on_measurement:
-                    y_prev[i] = y[i]
-                e_prev[i] = e[i]
-                eI_prev[i] = eI[i]
-                ed_prev[i] = ed[i]
+                    e_prev[i] = e[i]
+                    eI_prev[i] = eI[i]
+                    ed_prev[i] = ed[i]
+            if j < n_keep:
+                keep_gains(Kp_flat, Ki_flat, Kd_flat, G, j)
+            start = stop
         return EpisodeStatus.OK, N, cost
 
     # One cache index per kind of dynamics: an index holds the signatures of every entry,
