@@ -73,7 +73,8 @@ def test_step_frames_carry_the_gains_and_a_replay_sends_the_same(
     doc = wait_until_done(client, sid)
     replay = read(proc.ws, sid, "pace=60x")  # from SQLite now
     assert {**live[0], "status": None} == {**replay[0], "status": None}
-    assert live[1:] == replay[1:]
+    # the same frames (a live reader of a queued session also gets its place in line)
+    assert [f for f in live[1:] if f["type"] != "queue"] == replay[1:]
 
     episodes = [f for f in live if f["type"] == "episode"]
     assert [e["index"] for e in episodes] == [e["index"] for e in doc["episodes"]] == [1, 2, 3, 4]
