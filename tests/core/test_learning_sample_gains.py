@@ -99,7 +99,7 @@ def test_recorded_gains_equal_the_numpy_reference_at_the_frames_samples(case):
         "weights": {"W_P": W_P_EQ39, "W_I": spec["w_i"], "W_D": W_D_EQ39},
         "eta": 1.0, "jacobian": J_EQ33.tolist(), "max_episodes": episodes,
     }
-    records = list(jobs.prepare_session(body))
+    records = list(jobs.prepare_session(body, sample_gains=True))
     assert len(records) == episodes
     frames = [r.to_frame() for r in records]
     # the kept samples, read off the frame's own times (not from the decimation helper)
@@ -165,7 +165,7 @@ def test_fixed_gain_runs_and_diverged_episodes_keep_no_sample_gains():
     fixed = Episode(run.plant, run.scenario, run.learner.pid, run.law).run(run.learner.pid.gains)
     assert fixed.sample_gains is None and fixed.gains_at(FRAME_POINTS) is None
     # the paper wave at 10° drives the loop unstable (docs/paper.md §7)
-    diverging = jobs.prepare_session(wave_body(10.0))
+    diverging = jobs.prepare_session(wave_body(10.0), sample_gains=True)
     records = list(diverging)
     assert diverging.status == "diverged"
     assert all(SAMPLE_GAINS in r.to_frame() for r in records)
@@ -174,3 +174,18 @@ def test_fixed_gain_runs_and_diverged_episodes_keep_no_sample_gains():
     assert SAMPLE_GAINS not in (diverging.diverged_episode() or {})
     # a frame of another resolution than the one recorded carries none either
     assert records and SAMPLE_GAINS not in records[0].to_frame(max_points=100)
+
+
+def test_only_streamed_sessions_of_small_plants_keep_sample_gains():
+    # A sweep point or `pidlab run` streams no steps; a plant beyond 3·p·q = 12 numbers per
+    # sample would store several times its frame in gains (jobs.MAX_SAMPLE_GAINS).
+    body = {"plant": "catamaran", "max_episodes": 1}
+    assert SAMPLE_GAINS not in next(iter(jobs.prepare_session(body))).to_frame()
+    assert SAMPLE_GAINS in next(iter(jobs.prepare_session(body, sample_gains=True))).to_frame()
+    three_by_two = {"type": "state-space", "dt": 0.1, "A": [[0.5, 0.0], [0.0, 0.7]],
+                    "B": [[1.0, 0.0], [0.0, 1.0]], "C": [[1.0, 0.0], [0.0, 1.0], [1.0, 1.0]]}
+    big = jobs.prepare_session({"plant": three_by_two, "max_episodes": 1,
+                                "jacobian": [[1.0, 0.0], [0.0, 1.0], [1.0, 1.0]]},
+                               sample_gains=True)
+    assert (big.plant.n_inputs, big.plant.n_outputs) == (2, 3)
+    assert SAMPLE_GAINS not in next(iter(big)).to_frame()

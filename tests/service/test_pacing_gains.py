@@ -20,7 +20,7 @@ from pidlab.service import pacing
 def frame() -> dict:
     body = {"plant": "catamaran", "max_episodes": 2,
             "scenario": {"duration": 4.0, "control_start": 1.0}}
-    records = list(jobs.prepare_session(body))
+    records = list(jobs.prepare_session(body, sample_gains=True))
     return records[-1].to_frame()
 
 

@@ -143,7 +143,7 @@ class SessionRun:
     object is driven by one thread; :meth:`stop` may be called from any thread.
     """
 
-    def __init__(self, body: SessionRequest | Body) -> None:
+    def __init__(self, body: SessionRequest | Body, *, sample_gains: bool = False) -> None:
         req = validate(SessionRequest, body)
         plant = _plant(req.plant)
         self.plant = plant
@@ -176,7 +176,9 @@ class SessionRun:
                                         self.law, learning.StopRule(max_episodes, tolerance, patience),
                                         integral_start=self.conventions["integral_start"],
                                         derivative=self.conventions["derivative"],
-                                        gain_points=FRAME_POINTS)
+                                        gain_points=FRAME_POINTS if sample_gains and 3 *
+                                        plant.n_inputs * plant.n_outputs <= MAX_SAMPLE_GAINS
+                                        else None)
         self.convergence = learning.convergence(
             *self.gradient.convergence_pair(plant, self.scenario.u0), eta)
         self.request = {
@@ -377,9 +379,21 @@ class _BaselineCache:
 _BASELINES = _BaselineCache()
 
 
-def prepare_session(body: SessionRequest | Body) -> SessionRun:
-    """Validate a ``POST /api/sessions`` body and return the session, not yet run."""
-    return SessionRun(body)
+#: Numbers per sample (3·p·q) up to which a streamed session keeps the gains at its frame's
+#: samples for the paced stream's step frames: every catalog plant (2 × 2, 12 numbers). A
+#: bound on what a session stores: at 12 they add at most 3600 numbers to an episode frame
+#: (a 10 × 10 plant would add 90 000, 15 times the frame's largest outputs and inputs).
+MAX_SAMPLE_GAINS = 12
+
+
+def prepare_session(body: SessionRequest | Body, *, sample_gains: bool = False) -> SessionRun:
+    """Validate a ``POST /api/sessions`` body and return the session, not yet run.
+
+    ``sample_gains``: keep the gains at the episode frames' samples (what the paced stream's
+    step frames show; the server's sessions), for plants with 3·p·q ≤
+    :data:`MAX_SAMPLE_GAINS`. Off by default: a sweep point or ``pidlab run`` shows no steps,
+    and keeping them costs the engine about a tenth of its time."""
+    return SessionRun(body, sample_gains=sample_gains)
 
 
 def session_document(

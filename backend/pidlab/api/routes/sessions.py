@@ -77,7 +77,7 @@ async def create_session(body: SessionRequest, manager: ManagerDep, identity: Id
 
 def _prepare_and_submit(manager: SessionManager, body: SessionRequest, owner: str
                         ) -> LiveSession:
-    return manager.submit(jobs.prepare_session(body), owner=owner)
+    return manager.submit(jobs.prepare_session(body, sample_gains=True), owner=owner)
 
 
 def _listing(manager: SessionManager, credentials: Credentials, identity: Identity,
