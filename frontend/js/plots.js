@@ -154,6 +154,7 @@ const AXIS_KEY = /^[xy]axis\d*$/;
 const axisKey = (id) => `${id[0]}axis${id.slice(1)}`;
 /** What a figure's redraw may change without a full redraw. */
 const AXIS_LIVE = ["range", "autorange", "tickvals", "ticktext", "tickmode", "dtick", "tick0"];
+const STREAM_MARGIN_L = 72;
 const TRACE_LIVE = ["x", "y", "name", "legendgroup", "hovertemplate", "hovertext"];
 
 /** A round step of about `raw`: 1, 2 or 5 × 10ᵏ. */
@@ -230,7 +231,9 @@ function fixRanges(fig, prev) {
     const e = ext[key];
     // a time or episode axis of lines is drawn edge to edge, as Plotly's autorange does
     const pad = key[0] === "x" && e.lines ? 0 : 0.05;
-    const r = stickyRange(prev && prev[key], e.lo, e.hi, { pad, tozero: ax.rangemode === "tozero" });
+    // a range the builder chose (an episode axis up to the session's last episode) while the data fit it
+    const given = Array.isArray(ax.range) && ax.type !== "log" && e.lo >= ax.range[0] && e.hi <= ax.range[1] ? ax.range : null;
+    const r = given || stickyRange(prev && prev[key], e.lo, e.hi, { pad, tozero: ax.rangemode === "tozero" });
     if (!r) continue;
     ranges[key] = r;
     ax.range = r;
@@ -282,13 +285,15 @@ function relabelLegend(el) {
 /**
  * Draw `build` into `el` as a streaming plot (see above): a full draw the first time and when the
  * structure changes; otherwise the changed ranges relaid out and the changed traces re-plotted.
+ * `fresh`: the ranges fit the data again, as if drawn for the first time (once a session ended).
  * One call at a time per plot: a call made while the previous update is still applying waits
  * for it, and only the latest such call is drawn.
  */
-export function stream(el, build) {
+export function stream(el, build, { fresh = false } = {}) {
   const st = streamed.get(el);
   if (st && st.busy) {
     st.next = build;
+    st.fresh = st.fresh || fresh;
     return;
   }
   const fig = build({ ...theme(), width: el.clientWidth });
@@ -297,11 +302,14 @@ export function stream(el, build) {
     show(el, build);
     return;
   }
-  const ranges = fixRanges(fig, st && st.ranges);
+  const ranges = fixRanges(fig, st && !fresh ? st.ranges : null);
+  // Room for tick labels of about six characters from the start: a new range whose labels are
+  // wider would otherwise move the margin, and Plotly then draws the whole figure again.
+  if (fig.layout.margin) fig.layout.margin = { ...fig.layout.margin, l: Math.max(fig.layout.margin.l || 0, STREAM_MARGIN_L) };
   const key = structure(fig);
   if (!st || st.key !== key || !live.has(el) || !el.data || el.data.length !== fig.data.length) {
     react(el, build, fig);
-    streamed.set(el, { key, ranges, fig, busy: false, next: null });
+    streamed.set(el, { key, ranges, fig, busy: false, next: null, fresh: false });
     return;
   }
   const relayout = {};
@@ -333,8 +341,10 @@ export function stream(el, build) {
     if (streamed.get(el) !== st) return;
     if (renamed) relabelLegend(el);
     const next = st.next;
+    const again = st.fresh;
     st.next = null;
-    if (next && el.isConnected) stream(el, next);
+    st.fresh = false;
+    if (next && el.isConnected) stream(el, next, { fresh: again });
   };
   let settled = false;
   const once = () => {
@@ -416,7 +426,11 @@ export async function downloadPng(el, filename, title) {
 /* ------------------------------------------------------------------ figures */
 
 /** Episode cost (log y). `series`: [{name, x, y, color?, dash?}]. */
-export function costFigure(series, { empty = "No episodes yet" } = {}) {
+/**
+ * `xMax`: the last episode there can be (a session still learning): the episode axis spans it
+ * from the start, so it need not move while episodes arrive.
+ */
+export function costFigure(series, { empty = "No episodes yet", xMax = null } = {}) {
   return (t) => {
     if (!series.some((s) => s.x.length)) return emptyFigure(t, empty);
     const positive = series.flatMap((s) => s.y).filter((v) => v > 0);
@@ -436,7 +450,7 @@ export function costFigure(series, { empty = "No episodes yet" } = {}) {
       layout: baseLayout(t, {
         showlegend: series.length > 1,
         hovermode: "closest",
-        xaxis: axis(t, { title: "episode", rangemode: "tozero", ...episodeTicks(series.flatMap((s) => s.x)) }),
+        xaxis: axis(t, { title: "episode", rangemode: "tozero", ...episodeAxis(series.flatMap((s) => s.x), xMax) }),
         yaxis: axis(t, {
           title: "episode cost (weighted, a.u.)", type: "log",
           ...logTicks(Math.min(...positive), Math.max(...positive)),
@@ -484,6 +498,13 @@ export function logTicks(lo, hi) {
 function episodeTicks(xs) {
   const max = xs.length ? Math.max(...xs) : 0;
   return max <= 10 ? { dtick: 1, tick0: 0 } : {};
+}
+
+/** An episode axis: up to `xMax` (when given and no episode is past it), else as episodeTicks. */
+function episodeAxis(xs, xMax) {
+  const max = xs.length ? Math.max(...xs) : 0;
+  if (!(xMax > 0) || max > xMax) return episodeTicks(xs);
+  return { ...episodeTicks([xMax]), range: [0, xMax] };
 }
 
 /** Stack `n` subplots vertically; returns layout axis entries and each row's y-axis id. */
@@ -564,13 +585,14 @@ export const gainName = (label, input, output) => `${label}[${input.name}←${ou
 /**
  * One trace per gain entry (K_P, K_I, K_D of p×q each) over episodes, in three stacked subplots,
  * each named after the signals it connects (input ← output error) and shown in the legend.
+ * `xMax` as for costFigure.
  */
-export function gainsFigure(episodes, inputs, outputs) {
+export function gainsFigure(episodes, inputs, outputs, { xMax = null } = {}) {
   return (t) => {
     if (!episodes.length) return emptyFigure(t, "No episodes yet");
     const { layout, ids } = rows(t, 3, GAIN_KINDS.map(([, label]) => label), "episode");
     const x = episodes.map((e) => e.index);
-    Object.assign(layout.xaxis, episodeTicks(x));
+    Object.assign(layout.xaxis, episodeAxis(x, xMax));
     const data = [];
     GAIN_KINDS.forEach(([kind, label], r) => {
       let c = 0;

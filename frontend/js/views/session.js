@@ -70,6 +70,7 @@ function blank(plant) {
     replayStream: null,
     reconnects: 0,
     dirty: { cost: true, traj: true },
+    refit: new Set(),
   };
   listen(v);
   return v;
@@ -414,6 +415,7 @@ function finish(v) {
     store.set("lastGains", { key: plantKey(v.spec), gains: doc.gains, label: `${doc.status}, ${s.episodes.length} episodes` });
   }
   v.dirty = { cost: true, traj: true };
+  v.refit = new Set(["cost", "gains", "outputs", "inputs"]);
   redrawCost();
   redrawTraj();
   finishedHook(doc);
@@ -573,8 +575,10 @@ function draw(what, frameTime) {
         mode: "markers", symbol: "x", markerSize: 11, hovertext: s.diverged.reason,
       });
     }
-    jobs.push(["cost", () => stream(els.cost, costFigure(series))]);
-    jobs.push(["gains", () => stream(els.gains, gainsFigure(eps, plant.inputs, plant.outputs))]);
+    // While learning, the episode axes span the session's last possible episode (they need not move).
+    const xMax = s.ended ? null : s.maxEpisodes;
+    jobs.push(["cost", (fresh) => stream(els.cost, costFigure(series, { xMax }), { fresh })]);
+    jobs.push(["gains", (fresh) => stream(els.gains, gainsFigure(eps, plant.inputs, plant.outputs, { xMax }), { fresh })]);
     setText('[data-summary="cost"]', costSummary(eps) + (s.diverged ? ` Episode ${s.diverged.index} diverged (marked ✕): ${s.diverged.reason}.` : ""));
     setText('[data-summary="gains"]', gainsSummary(eps, plant.inputs, plant.outputs));
   } else {
@@ -588,21 +592,22 @@ function draw(what, frameTime) {
       shapes.push({ type: "line", xref: "x", yref: "paper", x0: tc, x1: tc, y0: 0, y1: 1, line: { color: DIVERGED_COLOR, width: 1, dash: "dot" } });
     }
     const firstStep = s.current && !v.stepDrawn;
-    jobs.push(["outputs", () => {
-      stream(els.outputs, channelsFigure(plant.outputs, ys, { empty: "Outputs of the current episode appear here", shapes }));
+    jobs.push(["outputs", (fresh) => {
+      stream(els.outputs, channelsFigure(plant.outputs, ys, { empty: "Outputs of the current episode appear here", shapes }), { fresh });
       // For the browser benchmark: when the first step of this session was on screen.
       if (firstStep) {
         v.stepDrawn = true;
         performance.mark("pidlab:first-step");
       }
     }]);
-    jobs.push(["inputs", () => stream(els.inputs, channelsFigure(plant.inputs, us, { empty: "Inputs of the current episode appear here", shapes }))]);
+    jobs.push(["inputs", (fresh) => stream(els.inputs, channelsFigure(plant.inputs, us, { empty: "Inputs of the current episode appear here", shapes }), { fresh })]);
     setText('[data-summary="outputs"]', channelsSummary(plant.outputs, ys));
     setText('[data-summary="inputs"]', channelsSummary(plant.inputs, us));
     renderWatch(v);
   }
   // One plot per animation frame: no single long task, the page stays responsive while streaming.
-  queuePlots(jobs.map(([key, job]) => [key, () => v === cur && job()]), frameTime);
+  // Once the session has ended, each plot's axes fit its data again (once: a replay keeps them).
+  queuePlots(jobs.map(([key, job]) => [key, () => v === cur && job(v.refit.delete(key))]), frameTime);
 }
 
 /** For tests: is a stream open right now? */
