@@ -585,13 +585,16 @@ export const gainName = (label, input, output) => `${label}[${input.name}←${ou
 /**
  * One trace per gain entry (K_P, K_I, K_D of p×q each) over episodes, in three stacked subplots,
  * each named after the signals it connects (input ← output error) and shown in the legend.
- * `xMax` as for costFigure.
+ * `xMax` as for costFigure; `points` ([{x, gains}]): the gains at fractional episodes
+ * (x = k − 1 + t/T within episode k) instead of one point per episode.
  */
-export function gainsFigure(episodes, inputs, outputs, { xMax = null } = {}) {
+export function gainsFigure(episodes, inputs, outputs, { xMax = null, points = null } = {}) {
   return (t) => {
-    if (!episodes.length) return emptyFigure(t, "No episodes yet");
+    // `points` ([{x, gains}], the gains as they were learned), else one point per episode
+    const pts = points && points.length ? points : episodes.map((e) => ({ x: e.index, gains: e.gains }));
+    if (!pts.length) return emptyFigure(t, "No episodes yet");
     const { layout, ids } = rows(t, 3, GAIN_KINDS.map(([, label]) => label), "episode");
-    const x = episodes.map((e) => e.index);
+    const x = pts.map((e) => e.x);
     Object.assign(layout.xaxis, episodeAxis(x, xMax));
     const data = [];
     GAIN_KINDS.forEach(([kind, label], r) => {
@@ -606,7 +609,7 @@ export function gainsFigure(episodes, inputs, outputs, { xMax = null } = {}) {
             name,
             legendgroup: kind,
             x,
-            y: episodes.map((e) => (e.gains && e.gains[kind] && e.gains[kind][i] ? e.gains[kind][i][j] : 0)),
+            y: pts.map((e) => (e.gains && e.gains[kind] && e.gains[kind][i] ? e.gains[kind][i][j] : 0)),
             xaxis: "x",
             yaxis: ids[r],
             line: { color: color(c++), width: 1.5, dash: GAIN_DASH[kind] },

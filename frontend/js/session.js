@@ -60,6 +60,14 @@ export class LabSession extends EventTarget {
     this.queuePosition = null;
     /** [{index, cost, gains}] in index order */
     this.episodes = [];
+    /**
+     * The gains as they were learned, [{x, gains}] in x order: x = k − 1 + t/T for episode k's
+     * samples (T its span; a few per step frame, when step frames carry gains), and x = k for
+     * the gains episode k ended with.
+     */
+    this.gainPoints = [];
+    /** samples of an episode frame (start frame's frame_points), for thinning the gains' */
+    this.framePoints = 300;
     /** the episode being drawn, sample chunk by sample chunk */
     this.current = null;
     /** the last complete episode {index, t, y, u, e} */
@@ -146,6 +154,7 @@ export class LabSession extends EventTarget {
   reconnecting() {
     this.transition(Phase.STREAMING);
     this.episodes = [];
+    this.gainPoints = [];
     this.current = null;
     this.diverged = null;
   }
@@ -169,6 +178,7 @@ export class LabSession extends EventTarget {
         this.maxEpisodes = frame.max_episodes ?? this.maxEpisodes;
         if (frame.plant && !this.plant) this.plant = frame.plant;
         this.baseline = frame.baseline || null;
+        this.framePoints = frame.frame_points || this.framePoints;
         if (frame.status === "queued" || frame.status === "running") this._setStatus(frame.status, null);
         this._emit("start");
         break;
@@ -184,6 +194,7 @@ export class LabSession extends EventTarget {
         c.y.push(...frame.y);
         c.u.push(...frame.u);
         c.e.push(...(frame.e || []));
+        if (frame.gains) this._stepGains(frame);
         if (this.status === "queued") this._setStatus("running", null);
         this._emit("step", frame);
         break;
@@ -197,6 +208,7 @@ export class LabSession extends EventTarget {
         } else {
           this.episodes.push(ep);
         }
+        this.gainPoints.push({ x: frame.index, gains: frame.gains });
         this.older = this.previous;
         this.previous = { index: frame.index, t: frame.t, y: frame.y, u: frame.u };
         this.current = null;
@@ -225,6 +237,25 @@ export class LabSession extends EventTarget {
         break;
       default:
         break;
+    }
+  }
+
+  /** An episode's span T: the baseline's (same scenario), else the last complete episode's. */
+  get span() {
+    const last = (tr) => (tr && Array.isArray(tr.t) && tr.t.length ? tr.t[tr.t.length - 1] : null);
+    return last(this.baseline) || last(this.previous) || null;
+  }
+
+  /** Keep about 30 of an episode's per-sample gains (every m-th sample, and its last). */
+  _stepGains(frame) {
+    const T = this.span;
+    const { Kp, Ki, Kd } = frame.gains;
+    if (!(T > 0) || !Array.isArray(Kp)) return;
+    const every = Math.max(1, Math.round(this.framePoints / 30));
+    for (let i = 0; i < frame.t.length; i++) {
+      if ((frame.start + i + 1) % every !== 0) continue;
+      const x = frame.episode - 1 + Math.min(1, frame.t[i] / T);
+      this.gainPoints.push({ x, gains: { Kp: Kp[i], Ki: Ki && Ki[i], Kd: Kd && Kd[i] } });
     }
   }
 

@@ -174,3 +174,50 @@ def test_streamed_points_move_the_traces_without_redrawing_the_figures(
     page.get_by_role("button", name="Skip to end").click()
     expect(page.get_by_role("status")).to_have_text(ENDED, timeout=30_000)
     assert rec.console_errors == [] and rec.page_errors == []
+
+
+def test_gains_plot_follows_the_learning_sample_by_sample(lab: tuple[Page, Recorder]) -> None:
+    """The step frames' gains are drawn as they arrive: episode k's samples at k − 1 + t/T on
+    the gains plot's episode axis (T the baseline's span), the gains each episode ended with
+    at x = k. Checked against the frames the page received."""
+    page, rec = lab
+    page.get_by_role("button", name="Start learning").click()
+    # part-way through the first episode: the gains plot already shows it learning
+    page.wait_for_function(
+        "() => { const d = document.querySelector('[data-plot=gains]').data;"
+        " return d && d[0].x.some((x) => x > 0.2 && x < 1); }", timeout=30_000)
+    page.wait_for_function(
+        "() => (document.querySelector('[data-plot=cost]').data || [{x: []}])[0].x.length >= 2",
+        timeout=60_000)
+    page.get_by_role("button", name="Skip to end").click()
+    expect(page.get_by_role("status")).to_have_text(ENDED, timeout=30_000)
+    page.wait_for_function(
+        "() => { const d = document.querySelector('[data-plot=gains]').data;"
+        " const n = document.querySelector('[data-plot=cost]').data[0].x.length;"
+        " return d && d[0].x[d[0].x.length - 1] === n; }")
+    x, y = page.evaluate(
+        "() => { const t = document.querySelector('[data-plot=gains]').data[0]; return [t.x, t.y]; }")
+    frames = _frames(rec)
+    start = next(f for f in frames if f["type"] == "start")
+    span = start["baseline"]["t"][-1]
+    # every sample the frames carried, as (x, K_P[0][0]); and each episode's end
+    samples = {}
+    for f in frames:
+        if f["type"] == "step" and f.get("gains"):
+            for t, kp in zip(f["t"], f["gains"]["Kp"], strict=True):
+                samples[f["episode"] - 1 + min(1.0, t / span)] = kp[0][0]
+    ends = {f["index"]: f["gains"]["Kp"][0][0] for f in frames if f["type"] == "episode"}
+    assert len(samples) >= 300  # the first two episodes came step by step, with their gains
+    assert x == sorted(x)
+    inside = [(a, b) for a, b in zip(x, y, strict=True) if a != round(a)]
+    # many points inside each of the first two episodes, each one a sample the frames carried
+    assert sum(1 for a, _ in inside if 0 < a < 1) >= 10
+    assert sum(1 for a, _ in inside if 1 < a < 2) >= 10
+    for a, b in inside:
+        near = min(samples, key=lambda s: abs(s - a))
+        assert abs(near - a) < 1e-9 and b == pytest.approx(samples[near], rel=1e-6, abs=1e-12)
+    # and every episode's end, at its index (the episodes skipped to arrive without steps)
+    at = {a: b for a, b in zip(x, y, strict=True) if a == round(a)}
+    for k, kp in ends.items():
+        assert at[k] == pytest.approx(kp, rel=1e-6, abs=1e-12)
+    assert rec.console_errors == [] and rec.page_errors == []

@@ -228,10 +228,15 @@ function listen(v) {
     v.dirty.traj = true;
     redrawTraj();
   });
-  s.addEventListener("step", () => {
+  s.addEventListener("step", (ev) => {
     if (!isCur()) return;
     v.dirty.traj = true;
     redrawTraj();
+    if (ev.detail && ev.detail.gains) {
+      // the gains plot follows the learning sample by sample (at the cost and gains' pace)
+      v.dirty.cost = true;
+      redrawCost();
+    }
   });
   s.addEventListener("episode", () => {
     if (!isCur()) return;
@@ -578,7 +583,8 @@ function draw(what, frameTime) {
     // While learning, the episode axes span the session's last possible episode (they need not move).
     const xMax = s.ended ? null : s.maxEpisodes;
     jobs.push(["cost", (fresh) => stream(els.cost, costFigure(series, { xMax }), { fresh })]);
-    jobs.push(["gains", (fresh) => stream(els.gains, gainsFigure(eps, plant.inputs, plant.outputs, { xMax }), { fresh })]);
+    const points = s.gainPoints.slice();
+    jobs.push(["gains", (fresh) => stream(els.gains, gainsFigure(eps, plant.inputs, plant.outputs, { xMax, points }), { fresh })]);
     setText('[data-summary="cost"]', costSummary(eps) + (s.diverged ? ` Episode ${s.diverged.index} diverged (marked ✕): ${s.diverged.reason}.` : ""));
     setText('[data-summary="gains"]', gainsSummary(eps, plant.inputs, plant.outputs));
   } else {
