@@ -140,7 +140,8 @@ def test_streamed_points_move_the_traces_without_redrawing_the_figures(
         return react.call(this, el, ...rest);
       };
       const sample = () => {
-        const ep2 = (document.querySelector('[data-plot=outputs]').data || []).find((t) => t.name === 'episode 2');
+        const out = document.querySelector('[data-plot=outputs]').data || [];
+        const ep2 = out.find((t) => t.name === 'episode 2');
         if (ep2 && ep2.x.length < 300) w.on = true;  // from the second episode's first step
         if (w.on) {
           w.lengths.outputs.push(ep2 ? ep2.x.length : -1);
