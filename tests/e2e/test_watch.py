@@ -192,13 +192,14 @@ def test_gains_plot_follows_the_learning_sample_by_sample(lab: tuple[Page, Recor
         timeout=60_000)
     page.get_by_role("button", name="Skip to end").click()
     expect(page.get_by_role("status")).to_have_text(ENDED, timeout=30_000)
+    frames = _frames(rec)
+    n = next(f["n_episodes"] for f in frames if f["type"] == "end")
+    # (redraws are batched: the last one may come a little after the end)
     page.wait_for_function(
-        "() => { const d = document.querySelector('[data-plot=gains]').data;"
-        " const n = document.querySelector('[data-plot=cost]').data[0].x.length;"
-        " return d && d[0].x[d[0].x.length - 1] === n; }")
+        "(n) => { const d = document.querySelector('[data-plot=gains]').data;"
+        " return d && d[0].x[d[0].x.length - 1] === n; }", arg=n)
     x, y = page.evaluate(
         "() => { const t = document.querySelector('[data-plot=gains]').data[0]; return [t.x, t.y]; }")
-    frames = _frames(rec)
     start = next(f for f in frames if f["type"] == "start")
     span = start["baseline"]["t"][-1]
     # every sample the frames carried, as (x, K_P[0][0]); and each episode's end
