@@ -221,7 +221,7 @@ function extents(fig) {
   return out;
 }
 
-/** Set every axis's range from the data (sticky against `prev`); log ticks follow the range. */
+/** Set every axis's range from the data (sticky against `prev`); the builder's ticks stay (inside the data). */
 function fixRanges(fig, prev) {
   const ext = extents(fig);
   const ranges = {};
@@ -239,7 +239,6 @@ function fixRanges(fig, prev) {
     ax.range = r;
     ax.autorange = false;
     ax.ticklabeloverflow = "allow"; // ticks sit inside our ranges: no label to measure and hide
-    if (ax.type === "log" && ax.tickmode === "array") Object.assign(ax, logTicks(10 ** r[0], 10 ** r[1]));
   }
   return ranges;
 }
