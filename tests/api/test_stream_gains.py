@@ -128,7 +128,10 @@ def test_the_diverging_episode_steps_without_gains(
     frames = read(proc.ws, sid, "pace=400x")
     div = doc["diverged_episode"]["index"]
     assert div > 1
-    assert all("gains" in f for f in frames if f["type"] == "step" and f["episode"] < div)
+    # the first ten episodes step with their gains (learning.SAMPLE_GAIN_EPISODES), later
+    # ones bring them in their episode frame
+    assert all(("gains" in f) == (f["episode"] <= 10)
+               for f in frames if f["type"] == "step" and f["episode"] < div)
     diverging = steps_of(frames, div)
     assert diverging and all("gains" not in f for f in diverging)
 

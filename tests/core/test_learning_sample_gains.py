@@ -14,7 +14,7 @@ import pytest
 from numpy.testing import assert_allclose
 
 from pidlab.core import jobs
-from pidlab.core.learning import FRAME_POINTS, SAMPLE_GAINS
+from pidlab.core.learning import FRAME_POINTS, SAMPLE_GAIN_EPISODES, SAMPLE_GAINS
 from pidlab.core.simulate import Episode
 
 from .reference import (
@@ -168,7 +168,8 @@ def test_fixed_gain_runs_and_diverged_episodes_keep_no_sample_gains():
     diverging = jobs.prepare_session(wave_body(10.0), sample_gains=True)
     records = list(diverging)
     assert diverging.status == "diverged"
-    assert all(SAMPLE_GAINS in r.to_frame() for r in records)
+    assert [SAMPLE_GAINS in r.to_frame() for r in records] == [
+        r.index <= SAMPLE_GAIN_EPISODES for r in records]
     _, traj = diverging.learner.diverged
     assert traj.gains_at(FRAME_POINTS) is None  # cut short: not the frame's samples
     assert SAMPLE_GAINS not in (diverging.diverged_episode() or {})
@@ -189,3 +190,11 @@ def test_only_streamed_sessions_of_small_plants_keep_sample_gains():
                                sample_gains=True)
     assert (big.plant.n_inputs, big.plant.n_outputs) == (2, 3)
     assert SAMPLE_GAINS not in next(iter(big)).to_frame()
+
+
+def test_only_the_first_episodes_keep_sample_gains():
+    body = {"plant": "catamaran", "max_episodes": SAMPLE_GAIN_EPISODES + 2,
+            "scenario": {"duration": 2.0, "control_start": 0.5}}
+    frames = [r.to_frame() for r in jobs.prepare_session(body, sample_gains=True)]
+    assert len(frames) == SAMPLE_GAIN_EPISODES + 2
+    assert [SAMPLE_GAINS in f for f in frames] == [True] * SAMPLE_GAIN_EPISODES + [False] * 2

@@ -33,6 +33,13 @@ FRAME_POINTS = 300
 #: The key of a stored episode frame holding the gains at its samples (the last key; the
 #: stream sends them in the ``step`` frames and cuts them off the ``episode`` frame).
 SAMPLE_GAINS = "sample_gains"
+#: Episodes whose gains are kept at their frame's samples (when a learner keeps any): the
+#: first ones, which the Lab's pace shows step by step; later episodes bring their gains
+#: once, in the episode frame. A bound on what a session keeps in memory and stores: the
+#: gains are 12 numbers a sample on a 2 × 2 plant against the frame's 5, and at a class's
+#: size (bench/lab_load.py, 100 sessions) keeping them for all 52 episodes took the
+#: server's peak memory from idle + 168 MiB to idle + 368 MiB, over the goal of 300.
+SAMPLE_GAIN_EPISODES = 10
 
 
 @dataclass(frozen=True)
@@ -182,7 +189,8 @@ class Learner:
             entering = self.gains
             limit = COST_BLOWUP * first_cost if first_cost else np.inf
             traj = self._episode.run(entering, learn=True, cost_limit=limit,
-                                     gain_points=self.gain_points)
+                                     gain_points=(self.gain_points if index <= SAMPLE_GAIN_EPISODES
+                                                  else None))
             learned = traj.gains if traj.gains is not None else entering
             gains_ok = all(np.isfinite(m).all() for m in (learned.Kp, learned.Ki, learned.Kd))
             if traj.diverged or not gains_ok or not np.isfinite(traj.cost):
