@@ -74,8 +74,8 @@ def _beats_lqr_baseline(doc: dict[str, Any]) -> None:
 
 def _refused_no_one_step_gradient(doc: dict[str, Any]) -> None:
     assert doc["status_code"] == 422
-    assert doc["detail"][0]["loc"][:3] == ["body", "probe", "delta_u"]
-    assert "within one sample" in doc["detail"][0]["msg"]
+    assert doc["detail"][0]["loc"][:3] == ["body", "probe", "horizon"]
+    assert "within one sample: it has a dead time" in doc["detail"][0]["msg"]
 
 
 #: What each preset promises (every id of the index has exactly one).

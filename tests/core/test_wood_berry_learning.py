@@ -51,5 +51,5 @@ def test_delay_aware_gradients_converge_and_cut_the_iae_fivefold(name):
 def test_the_one_step_gradient_is_zero_on_wood_berry():
     with pytest.raises(PidlabError) as info:
         jobs.prepare_session(_body("gradient-wood-berry-one-step.json"))
-    assert info.value.loc[:2] == ("probe", "delta_u")
-    assert "within one sample" in info.value.msg
+    assert info.value.loc[:2] == ("probe", "horizon")
+    assert "within one sample: it has a dead time" in info.value.msg
