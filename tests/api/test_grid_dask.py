@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import gc
 import json
 from pathlib import Path
 from typing import Any
@@ -115,6 +116,11 @@ def _profiler_enabled() -> object:
     return dask.config.get("distributed.worker.profile.enabled")
 
 
+# The module's external scheduler (the dask_cluster fixture) may still hold Dask's default
+# HTTP port: a second scheduler warns and moves off it, leaving its probe socket to the GC.
+@pytest.mark.filterwarnings("ignore:Port 8787 is already in use:UserWarning")
+@pytest.mark.filterwarnings("ignore::ResourceWarning")
+@pytest.mark.filterwarnings("ignore::pytest.PytestUnraisableExceptionWarning")
 def test_embedded_workers_run_without_dasks_profiler() -> None:
     # worker_env() turns off the 10 ms stack sampler the embedded cluster's dashboard-less
     # workers would otherwise pay for (bench/sweep.py measures the difference).
@@ -123,3 +129,4 @@ def test_embedded_workers_run_without_dasks_profiler() -> None:
         assert list(cluster.client().run(_profiler_enabled).values()) == [False]
     finally:
         cluster.close()
+        gc.collect()  # that socket's warning now, under this test's filters
