@@ -61,6 +61,9 @@ def test_the_place_in_line_comes_over_the_socket_without_polling(
         page.on("request", lambda r: asked.append((r.method, r.url)))  # type: ignore[attr-defined]
         page.get_by_label("Duration [s]").fill("900")  # the catamaran, 200 episodes
         page.get_by_label("Max episodes").fill("200")
+        # at 900 s the default η = 1 diverges in episode 47 (`pidlab run`), which the session
+        # reached before Stop on a fast machine; η = 0.05 runs all 200 episodes without diverging
+        page.get_by_label("η (learning rate)").fill("0.05")
         asked.clear()
         page.get_by_role("button", name="Start learning").click()
         # the POST probes the plant first (seconds on a busy machine)
