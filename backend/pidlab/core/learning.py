@@ -15,6 +15,7 @@ from typing import Any
 
 import numpy as np
 
+from pidlab.core import engine
 from pidlab.core.controllers import Controller, Gains
 from pidlab.core.errors import ParameterError
 from pidlab.core.plants.base import Plant
@@ -192,7 +193,7 @@ class Learner:
                                      gain_points=(self.gain_points if index <= SAMPLE_GAIN_EPISODES
                                                   else None))
             learned = traj.gains if traj.gains is not None else entering
-            gains_ok = all(np.isfinite(m).all() for m in (learned.Kp, learned.Ki, learned.Kd))
+            gains_ok = engine.all_finite(learned.Kp, learned.Ki, learned.Kd)
             if traj.diverged or not gains_ok or not np.isfinite(traj.cost):
                 what = traj.reason or "the gains became infinite"
                 self.diverged = (index, traj)

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 from functools import cached_property
 from typing import Any
@@ -49,7 +50,7 @@ class Scenario:
     @property
     def k_on(self) -> int:
         """Index of the first sample at which the controller acts."""
-        return int(np.ceil(self.control_start / self.dt - 1e-9))
+        return math.ceil(self.control_start / self.dt - 1e-9)
 
     def times(self) -> np.ndarray:
         return np.arange(self.n_samples) * self.dt

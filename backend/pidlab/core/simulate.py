@@ -244,6 +244,8 @@ class Episode:
             derivative_on_measurement=derivative == "measurement",
         )
         self._times = scenario.times()
+        self._loop = engine.EpisodeLoop(type(km.dynamics), self._conventions,
+                                        isinstance(self._learning, engine.DelayedLearning))
 
     def run(self, gains: Gains | None = None, learn: bool = False,
             cost_limit: float = np.inf, gain_points: int | None = None) -> Trajectory:
@@ -263,7 +265,8 @@ class Episode:
             return own(self.plant, self.scenario, self._law_spec, cost_limit=cost_limit,
                        integral_start=self._integral_start, derivative=self._derivative)
         g = self.controller.gains if gains is None else gains
-        learning = self._learning._replace(enabled=learn) if learn else self._learning
+        # the same argument types on every call (``engine.EpisodeLoop`` relies on it)
+        learning = self._learning._replace(enabled=True) if learn else self._learning
         limit = self.plant.divergence_limit
         limits = engine.Limits(float(limit), float(min(cost_limit, 1e300)))
         working = engine.WorkingGains.copy_of(g.Kp, g.Ki, g.Kd)
@@ -273,8 +276,8 @@ class Episode:
         if gain_points is not None:
             keep = kept_samples(N, gain_points)
             record = record._replace(keep=keep, G=np.zeros((3, keep.shape[0], p * q)))
-        status, k_end, cost = engine.run_episode(self._plant, self._signals, self._law, learning,
-                                                 self._conventions, limits, working, record)
+        status, k_end, cost = self._loop(self._plant, self._signals, self._law, learning, limits,
+                                         working, record)
         reason = ""
         if status != EpisodeStatus.OK:
             reason = reason_text(self.plant, status, float(self._times[min(k_end, N - 1)]),

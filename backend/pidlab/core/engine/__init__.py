@@ -30,12 +30,13 @@ from pidlab.core.engine.arguments import (
     WorkingGains,
 )
 from pidlab.core.engine.dynamics import LinearDynamics, register_dynamics
-from pidlab.core.engine.loop import run_episode
+from pidlab.core.engine.loop import EpisodeLoop, all_finite, run_episode
 
 __all__ = [
     "ControlLaw",
     "Conventions",
     "DelayedLearning",
+    "EpisodeLoop",
     "EpisodeStatus",
     "Learning",
     "Limits",
@@ -44,6 +45,7 @@ __all__ = [
     "Record",
     "Signals",
     "WorkingGains",
+    "all_finite",
     "register_dynamics",
     "run_episode",
 ]

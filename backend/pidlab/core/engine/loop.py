@@ -228,3 +228,46 @@ def run_episode(
     loop = compiled_loop(type(plant.dynamics), conventions, delayed)
     status, k_end, cost = loop(plant, signals, law, learning, limits, gains, record)
     return EpisodeStatus(status), int(k_end), float(cost)
+
+
+class EpisodeLoop:
+    """:func:`run_episode` for the episodes of one ``Episode``, without numba's per-call typing.
+
+    numba's dispatcher types every argument on every call; for these named tuples of arrays
+    that takes about 25 µs, a tenth of a paper-wave episode, paid 52 times per session and
+    per sweep point. The first call here goes through the dispatcher; once it holds exactly
+    one compiled version (the one it chose for these arguments), later calls go straight
+    to that version's entry point. That is only sound for arguments typed exactly as the
+    first call's were, which holds for ``Episode.run``: its plant, signals, law and
+    conventions are the same objects every time, and it builds the limits, the working
+    gains and the record the same way (float64 C arrays, Python floats and bools).
+    """
+
+    def __init__(self, kind: type, conventions: Conventions, delayed: bool) -> None:
+        self._dispatcher = compiled_loop(kind, conventions, delayed)
+        self._compiled: Any = None
+
+    def __call__(self, plant: kinds.PlantArrays, signals: kinds.Signals, law: kinds.ControlLaw,
+                 learning: kinds.Learning | DelayedLearning, limits: kinds.Limits,
+                 gains: kinds.WorkingGains, record: kinds.Record
+                 ) -> tuple[EpisodeStatus, int, float]:
+        args = (plant, signals, law, learning, limits, gains, record)
+        if self._compiled is not None:
+            status, k_end, cost = self._compiled(*args)
+        else:
+            status, k_end, cost = self._dispatcher(*args)
+            versions = list(self._dispatcher.overloads.values())
+            if len(versions) == 1:
+                self._compiled = versions[0].entry_point
+        return EpisodeStatus(status), int(k_end), float(cost)
+
+
+@njit(cache=True, nogil=True)
+def all_finite(Kp: np.ndarray, Ki: np.ndarray, Kd: np.ndarray) -> bool:  # pragma: no cover
+    """Whether every entry of the three gain matrices is finite (numpy's ``isfinite(..).all()``
+    three times costs 13 µs, about 5 % of a paper-wave episode)."""
+    for m in (Kp, Ki, Kd):
+        for v in m.flat:
+            if not math.isfinite(v):
+                return False
+    return True
