@@ -4,7 +4,7 @@ Starts a real ``pidlab serve``, then for each run launches Chromium with a fresh
 profile (no HTTP cache, no V8 code cache) and opens ``/``. The time is the page's own
 ``performance.mark("pidlab:ready")`` (set once the plants are loaded and every form is
 filled; the browser tests wait for the same signal as ``html[data-ready=true]``), measured
-from navigation start. Plotly is fetched at once (``<link rel=preload>``) but run only after
+from navigation start. Plotly is prefetched (``<link rel=prefetch>``) and run only after
 ready (empty plots are drawn by CSS), so the page also marks ``pidlab:plotly`` when Plotly
 has run and any waiting plot is drawn: "with plots". Three variants, measured in the same run:
 

@@ -131,7 +131,7 @@ def test_vendor_script_is_never_cached_with_an_identity_cookie(serve: Serve) -> 
     with _client(server) as visitor:
         page = visitor.get("/")
         assert "set-cookie" not in page.headers
-        # <script src> or the <link rel=preload> the page runs once it is ready
+        # <script src> or the <link rel=prefetch> the page runs once it is ready
         scripts = re.findall(r'(?:src|href)="(/vendor/[^"]+\.js)"', page.text)
         assert scripts, "the page loads no vendored script"
         for src in scripts:
