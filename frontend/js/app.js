@@ -185,9 +185,11 @@ async function main() {
   initInstructor({ open: openSession });
   performance.mark("pidlab:access");
   try {
-    await initPlant();
     // A preset empties the Lab's session area first: what is on screen is then what the form says.
-    await Promise.all([loadPlant(currentSpec()), initPresets({ clear: () => { reset(); rememberSession(null); } })]);
+    // The examples are asked for beside the catalog: one round trip less before ready.
+    const presets = initPresets({ clear: () => { reset(); rememberSession(null); } });
+    await initPlant();
+    await Promise.all([loadPlant(currentSpec()), presets]);
   } catch (err) {
     banner(`Could not load the plants: ${err.message}`);
   }

@@ -23,7 +23,16 @@ const PALETTE = [
 ];
 export const color = (i) => PALETTE[i % PALETTE.length];
 
+/* The theme's colours, read once per theme: getComputedStyle forces a style recalculation, which
+ * cost about 20 ms on a cold load and again on every streamed update. `retheme` forgets them. */
+let themeColours = null;
+
 function theme() {
+  themeColours ??= readTheme();
+  return themeColours;
+}
+
+function readTheme() {
   const cs = getComputedStyle(document.documentElement);
   const v = (name, fallback) => (cs.getPropertyValue(name) || "").trim() || fallback;
   return {
@@ -106,7 +115,8 @@ export function plotlyArrived() {
 
 /** Draw (or redraw, diffing with Plotly.react) `build(theme) -> {data, layout}` into `el`. */
 export function show(el, build) {
-  const fig = build({ ...theme(), width: el.clientWidth });
+  // Without Plotly only `fig.empty` is used: no width (reading it forces a layout)
+  const fig = build({ ...theme(), width: P() ? el.clientWidth : 0 });
   if (fig.empty !== undefined) {
     if (live.has(el)) purge(el);
     waiting.delete(el);
@@ -369,6 +379,7 @@ export function purge(el) {
 
 /** Rebuild every plot on the page with the current theme colours. */
 export function retheme() {
+  themeColours = null;
   for (const [el, build] of live) {
     if (!el.isConnected) {
       purge(el);
