@@ -3,19 +3,25 @@
 from __future__ import annotations
 
 import logging
+import os
 import threading
 from collections.abc import AsyncIterator
 from contextlib import asynccontextmanager
+from os import PathLike
 from pathlib import Path
+from typing import Any
 
 from fastapi import FastAPI
 from starlette.concurrency import run_in_threadpool
+from starlette.datastructures import Headers
 from starlette.middleware.gzip import GZipMiddleware
-from starlette.responses import Response
+from starlette.responses import FileResponse, Response
 from starlette.staticfiles import StaticFiles
+from starlette.types import Scope
 
 import pidlab
 from pidlab.api import errors
+from pidlab.api.assets import Asset
 from pidlab.api.deps import CoreRunner
 from pidlab.api.middleware import Gate, GateMiddleware
 from pidlab.api.responses import JSONResponse
@@ -55,13 +61,31 @@ def frontend_dir() -> Path | None:
     return repo if repo.is_dir() else None
 
 
-class FrontendFiles(StaticFiles):
-    """Static files that browsers revalidate (ETag) on every load."""
+#: Front-end files up to this size are kept in memory (:class:`FrontendFiles`).
+MAX_KEPT_FILE = 1 << 20
 
-    def file_response(self, *args: object, **kwargs: object) -> Response:
-        response = super().file_response(*args, **kwargs)  # type: ignore[arg-type]
+
+class FrontendFiles(StaticFiles):
+    """Static files that browsers revalidate (ETag) on every load, kept in memory as they are
+    and gzipped (:class:`~pidlab.api.assets.Asset`; an edited file is read again)."""
+
+    def __init__(self, *args: Any, **kwargs: Any) -> None:
+        super().__init__(*args, **kwargs)
+        self._assets: dict[str, Asset] = {}
+
+    def file_response(self, full_path: PathLike[str] | str, stat_result: os.stat_result,
+                      scope: Scope, status_code: int = 200) -> Response:
+        response = super().file_response(full_path, stat_result, scope, status_code)
         response.headers["Cache-Control"] = "no-cache"
-        return response
+        if (not isinstance(response, FileResponse) or scope["method"] != "GET"
+                or stat_result.st_size > MAX_KEPT_FILE):
+            return response  # a 304, a HEAD, or too big to keep
+        path = os.fspath(full_path)
+        asset = self._assets.get(path) or self._assets.setdefault(path, Asset(Path(path)))
+        asset.load(stat_result)
+        body, how = asset.body(Headers(scope=scope).get("accept-encoding", ""))
+        headers = {k: v for k, v in response.headers.items() if k != "content-length"}
+        return Response(body, status_code=response.status_code, headers={**headers, **how})
 
 
 def _warm_up() -> None:

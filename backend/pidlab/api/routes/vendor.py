@@ -6,7 +6,6 @@ changes under its URL and browsers may keep it for a year without revalidating.
 
 from __future__ import annotations
 
-import gzip
 import re
 import threading
 from pathlib import Path
@@ -16,6 +15,7 @@ from starlette.concurrency import run_in_threadpool
 from starlette.responses import Response
 
 import pidlab
+from pidlab.api.assets import Asset
 from pidlab.api.problems import NotFound
 
 router = APIRouter(prefix="/vendor", tags=["vendor"], include_in_schema=False)
@@ -35,39 +35,16 @@ def vendor_dir() -> Path | None:
     return None
 
 
-class _Asset:
-    """One file kept in memory as it is and gzipped, with an ETag from size and mtime."""
-
-    def __init__(self, path: Path) -> None:
-        self._lock = threading.Lock()
-        self._path = path
-        self._key: tuple[int, float] | None = None
-        self.raw = b""
-        self.gz = b""
-        self.etag = ""
-
-    def load(self) -> None:
-        st = self._path.stat()
-        key = (st.st_size, st.st_mtime)
-        with self._lock:
-            if key == self._key:
-                return
-            raw = self._path.read_bytes()
-            self.raw, self.gz = raw, gzip.compress(raw, compresslevel=6, mtime=0)
-            self.etag = f'"{st.st_size:x}-{int(st.st_mtime):x}"'
-            self._key = key
-
-
-_assets: dict[str, _Asset] = {}
+_assets: dict[str, Asset] = {}
 _assets_lock = threading.Lock()
 
 
-def _asset(name: str) -> _Asset | None:
+def _asset(name: str) -> Asset | None:
     folder = vendor_dir()
     if folder is None or not _NAME.match(name) or not (folder / name).is_file():
         return None
     with _assets_lock:
-        return _assets.setdefault(name, _Asset(folder / name))
+        return _assets.setdefault(name, Asset(folder / name))
 
 
 @router.get("/{name}")
@@ -81,7 +58,5 @@ async def vendored(name: str, request: Request) -> Response:
     headers = {"ETag": asset.etag, "Cache-Control": CACHE_CONTROL, "Vary": "Accept-Encoding"}
     if asset.etag in request.headers.get("if-none-match", ""):
         return Response(status_code=304, headers=headers)
-    if "gzip" in request.headers.get("accept-encoding", ""):
-        headers["Content-Encoding"] = "gzip"
-        return Response(asset.gz, media_type=media, headers=headers)
-    return Response(asset.raw, media_type=media, headers=headers)
+    body, how = asset.body(request.headers.get("accept-encoding", ""))
+    return Response(body, media_type=media, headers={**headers, **how})
