@@ -242,7 +242,7 @@ def test_front_end_is_served_with_revalidation(client: httpx.Client) -> None:
 
 
 def _plotly_file() -> Path:
-    """The vendored bundle the page loads: the one ``<link rel=prefetch href="/vendor/...">`` of index.html."""
+    """The vendored bundle the page loads (index.html's ``<link rel=prefetch href="/vendor/...">``)."""
     html = (ROOT / "frontend" / "index.html").read_text()
     names = re.findall(r'href="/vendor/(plotly-[a-z]+-(\d+\.\d+\.\d+)\.min\.js)"', html)
     assert len(names) == 1, names
