@@ -28,6 +28,8 @@ const errorLine = () => $('[data-action-error="history"]');
 const pending = new Map();
 /** The ids in the open comparison (empty when none is open). */
 let comparing = [];
+/** The listing on screen: its items as JSON and the element showing them. */
+let listed = null;
 
 export function initHistory({ open }) {
   onOpen = open;
@@ -81,30 +83,38 @@ export async function refreshHistory() {
     return;
   }
   items = items.filter((it) => !pending.has(it.id));
-  if (!items.length) {
-    replace(host, h("p", { class: "muted" }, "No saved sessions yet. Start learning in the Lab; every session is saved here."));
+  // The same list as on screen is left as it is, not rebuilt under the pointer: in one CI run a
+  // click on Open made while the History tab's refresh was on its way did nothing.
+  const key = JSON.stringify(items);
+  if (listed && key === listed.key && host.contains(listed.el)) {
     updateCompareButton();
     return;
   }
-  replace(
-    host,
+  if (!items.length) {
+    const empty = h("p", { class: "muted" }, "No saved sessions yet. Start learning in the Lab; every session is saved here.");
+    replace(host, empty);
+    listed = { key, el: empty };
+    updateCompareButton();
+    return;
+  }
+  const table = h(
+    "table",
+    { class: "list history-list" },
     h(
-      "table",
-      { class: "list history-list" },
+      "thead",
+      {},
       h(
-        "thead",
+        "tr",
         {},
-        h(
-          "tr",
-          {},
-          ["Compare", "Actions", "Name", "Created", "Plant", "W", "η", "Ĵ", "Status", "Episodes", "Best cost while learning"].map((t) =>
-            h("th", { attrs: { scope: "col" }, class: ["Episodes", "η"].includes(t) || t.startsWith("Best cost") ? "num" : "" }, t),
-          ),
+        ["Compare", "Actions", "Name", "Created", "Plant", "W", "η", "Ĵ", "Status", "Episodes", "Best cost while learning"].map((t) =>
+          h("th", { attrs: { scope: "col" }, class: ["Episodes", "η"].includes(t) || t.startsWith("Best cost") ? "num" : "" }, t),
         ),
       ),
-      h("tbody", {}, items.map(row)),
     ),
+    h("tbody", {}, items.map(row)),
   );
+  replace(host, table);
+  listed = { key, el: table };
   updateCompareButton();
 }
 
