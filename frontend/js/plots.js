@@ -164,7 +164,8 @@ const AXIS_KEY = /^[xy]axis\d*$/;
 const axisKey = (id) => `${id[0]}axis${id.slice(1)}`;
 /** What a figure's redraw may change without a full redraw. */
 const AXIS_LIVE = ["range", "autorange", "tickvals", "ticktext", "tickmode", "dtick", "tick0"];
-const STREAM_MARGIN_L = 72;
+/** What the axes pushed the margins to when they could (a last x tick label sticks out 2 px). */
+const STREAM_MARGIN = { l: 72, r: 14, b: 38 };
 const TRACE_LIVE = ["x", "y", "name", "legendgroup", "hovertemplate", "hovertext"];
 
 /** A round step of about `raw`: 1, 2 or 5 × 10ᵏ. */
@@ -248,9 +249,26 @@ function fixRanges(fig, prev) {
     ranges[key] = r;
     ax.range = r;
     ax.autorange = false;
-    ax.ticklabeloverflow = "allow"; // ticks sit inside our ranges: no label to measure and hide
   }
   return ranges;
+}
+
+/**
+ * A streamed plot's margins are fixed, with room for tick labels of about six characters, and its
+ * axes do not push them (no `automargin`). An axis that may push the margin makes every change of
+ * its range a relayout of the whole figure (the margins are measured again, the figure drawn
+ * again): 40–80 ms for the gains plot's three subplots against about 10 ms for the range alone.
+ */
+function fixMargins(fig) {
+  for (const key of Object.keys(fig.layout)) {
+    if (!AXIS_KEY.test(key)) continue;
+    fig.layout[key].automargin = false;
+    // ticks sit inside our ranges: no label to measure and hide (on every axis, ranged or not yet,
+    // so that a plot's first data do not change its structure)
+    fig.layout[key].ticklabeloverflow = "allow";
+  }
+  const m = fig.layout.margin;
+  if (m) fig.layout.margin = { ...m, l: Math.max(m.l || 0, STREAM_MARGIN.l), r: Math.max(m.r || 0, STREAM_MARGIN.r), b: Math.max(m.b || 0, STREAM_MARGIN.b) };
 }
 
 const pick = (obj, keys) => {
@@ -312,9 +330,7 @@ export function stream(el, build, { fresh = false } = {}) {
     return;
   }
   const ranges = fixRanges(fig, st && !fresh ? st.ranges : null);
-  // Room for tick labels of about six characters from the start: a new range whose labels are
-  // wider would otherwise move the margin, and Plotly then draws the whole figure again.
-  if (fig.layout.margin) fig.layout.margin = { ...fig.layout.margin, l: Math.max(fig.layout.margin.l || 0, STREAM_MARGIN_L) };
+  fixMargins(fig);
   const key = structure(fig);
   if (!st || st.key !== key || !live.has(el) || !el.data || el.data.length !== fig.data.length) {
     react(el, build, fig);
@@ -442,14 +458,18 @@ export async function downloadPng(el, filename, title) {
  */
 export function costFigure(series, { empty = "No episodes yet", xMax = null } = {}) {
   return (t) => {
-    if (!series.some((s) => s.x.length)) return emptyFigure(t, empty);
+    // A session still learning (`xMax`) gets its axes before its first episode: the first
+    // episode then only adds points, instead of a full draw while the session streams.
+    if (!series.some((s) => s.x.length) && !(xMax > 0)) return emptyFigure(t, empty);
     const positive = series.flatMap((s) => s.y).filter((v) => v > 0);
     const data = series.map((s, i) => ({
       type: "scatter",
       mode: s.mode || (s.x.length > 60 ? "lines" : "lines+markers"),
       name: s.name,
-      x: s.x,
-      y: s.y,
+      // a series with no episode yet is one gap: Plotly gives an empty trace no legend entry,
+      // and the points that follow do not redraw the legend
+      x: s.x.length ? s.x : [null],
+      y: s.x.length ? s.y : [null],
       line: { color: s.color || color(i), width: 2, dash: s.dash || "solid" },
       marker: { size: s.markerSize || 4, symbol: s.symbol || "circle", color: s.color || color(i) },
       ...(s.hovertext ? { hovertext: s.x.map(() => s.hovertext) } : {}),
@@ -602,9 +622,10 @@ export function gainsFigure(episodes, inputs, outputs, { xMax = null, points = n
   return (t) => {
     // `points` ([{x, gains}], the gains as they were learned), else one point per episode
     const pts = points && points.length ? points : episodes.map((e) => ({ x: e.index, gains: e.gains }));
-    if (!pts.length) return emptyFigure(t, "No episodes yet");
+    if (!pts.length && !(xMax > 0)) return emptyFigure(t, "No episodes yet"); // axes first, as costFigure
     const { layout, ids } = rows(t, 3, GAIN_KINDS.map(([, label]) => label), "episode");
-    const x = pts.map((e) => e.x);
+    // before the first episode, one gap per trace: an empty trace would get no legend entry
+    const x = pts.length ? pts.map((e) => e.x) : [null];
     Object.assign(layout.xaxis, episodeAxis(x, xMax));
     const data = [];
     GAIN_KINDS.forEach(([kind, label], r) => {
@@ -619,7 +640,7 @@ export function gainsFigure(episodes, inputs, outputs, { xMax = null, points = n
             name,
             legendgroup: kind,
             x,
-            y: pts.map((e) => (e.gains && e.gains[kind] && e.gains[kind][i] ? e.gains[kind][i][j] : 0)),
+            y: pts.length ? pts.map((e) => (e.gains && e.gains[kind] && e.gains[kind][i] ? e.gains[kind][i][j] : 0)) : [null],
             xaxis: "x",
             yaxis: ids[r],
             line: { color: color(c++), width: 1.5, dash: GAIN_DASH[kind] },

@@ -56,6 +56,23 @@ test("every gain trace is named input←output error and shown in the legend", (
   assert.equal(gainsFigure([{ index: 1, gains: g }], INPUTS, OUTPUTS)({ ...THEME, width: 340 }).layout.legend.orientation, "h");
 });
 
+test("a session still learning gets its axes before its first episode, a finished one the empty text", () => {
+  // while learning (xMax given) the plot is drawn with empty traces of the final figure's shape,
+  // so the first episode only adds points to it (no full redraw while the session streams)
+  const cost = costFigure([{ name: "PID", x: [], y: [] }], { xMax: 52 })(THEME);
+  assert.equal(cost.empty, undefined);
+  assert.deepEqual(cost.data.map((d) => d.x), [[null]]); // a gap: an empty trace has no legend entry
+  assert.deepEqual(cost.layout.xaxis.range, [0, 52]);
+  const g = { Kp: [[1, 2], [3, 4]], Ki: [[0, 0], [0, 0]], Kd: [[5, 6], [7, 8]] };
+  const empty = gainsFigure([], INPUTS, OUTPUTS, { xMax: 52 })(THEME);
+  const full = gainsFigure([{ index: 1, gains: g }], INPUTS, OUTPUTS, { xMax: 52 })(THEME);
+  assert.equal(empty.data.length, 12);
+  assert.ok(empty.data.every((d) => d.x.length === 1 && d.x[0] === null && d.y[0] === null));
+  assert.deepEqual(empty.data.map((d) => d.name), full.data.map((d) => d.name));
+  assert.deepEqual(Object.keys(empty.layout).sort(), Object.keys(full.layout).sort());
+  assert.equal(gainsFigure([], INPUTS, OUTPUTS)(THEME).empty, "No episodes yet");
+});
+
 test("an exported figure has a title, room for it, and its legend", () => {
   const fig = channelsFigure(OUTPUTS, [{ name: "PID", t: [0, 1], rows: [[0, 1], [2, 3]] }])(THEME);
   const out = exportFigure(fig, "Outputs — catamaran");

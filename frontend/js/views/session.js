@@ -135,9 +135,11 @@ function closeSockets(v) {
 }
 
 /** Drop the current session from the Lab: close its sockets, purge its plots. */
-export function reset(plant = store.get("plant")) {
+export function reset(plant = store.get("plant"), { keepPlots = false } = {}) {
   if (cur) closeSockets(cur);
-  for (const el of Object.values(plotEls())) purge(el);
+  // A new session of the same plant keeps the plots' figures: its first draws then only move
+  // data (a figure drawn afresh is a long task: about 50 ms for the gains plot).
+  if (!keepPlots) for (const el of Object.values(plotEls())) purge(el);
   cur = blank(plant);
   store.set("session", null);
   store.set("running", false);
@@ -291,7 +293,7 @@ export async function startLearning() {
     showLocalErrors(errors);
     return;
   }
-  reset();
+  reset(store.get("plant"), { keepPlots: true });
   const v = cur;
   const s = v.session;
   s.maxEpisodes = body.max_episodes ?? null;
@@ -307,6 +309,9 @@ export async function startLearning() {
     if (v !== cur) return;
     s.rejected(String(err.message || err));
     rememberSession(null);
+    v.dirty = { cost: true, traj: true }; // no axes for a session that never started
+    redrawCost();
+    redrawTraj();
     if (err instanceof ApiError) {
       const rest = showApiErrors(err.fieldErrors, sessionScopes());
       if (rest.length || !err.fieldErrors.length) showStartError(rest.length ? rest.join(" ") : err.message);
@@ -580,8 +585,10 @@ function draw(what, frameTime) {
         mode: "markers", symbol: "x", markerSize: 11, hovertext: s.diverged.reason,
       });
     }
-    // While learning, the episode axes span the session's last possible episode (they need not move).
-    const xMax = s.ended ? null : s.maxEpisodes;
+    // While learning, the episode axes span the session's last possible episode (they need not
+    // move), and are drawn before the first episode; a session not (yet) accepted shows no axes.
+    const learning = [Phase.STARTING, Phase.STREAMING, Phase.DROPPED].includes(s.phase);
+    const xMax = learning ? s.maxEpisodes : null;
     jobs.push(["cost", (fresh) => stream(els.cost, costFigure(series, { xMax }), { fresh })]);
     const points = s.gainPoints.slice();
     jobs.push(["gains", (fresh) => stream(els.gains, gainsFigure(eps, plant.inputs, plant.outputs, { xMax, points }), { fresh })]);
