@@ -75,8 +75,6 @@ def watch_session(page: Any, pace: str, timeout_s: float = 120.0) -> dict[str, A
     page.evaluate("""() => {
       performance.clearMarks('pidlab:first-step');
       window.__longtasks && (window.__longtasks.length = 0);
-      window.__cost0 = window.pidlab.drawTimes.length;
-      window.__traj0 = window.pidlab.trajDrawTimes.length;
       window.__partial = 0;
       const el = document.querySelector('[data-plot=outputs]');
       // each animation frame: is a part-drawn episode on the outputs plot, and a new one?
@@ -107,11 +105,13 @@ def watch_session(page: Any, pace: str, timeout_s: float = 120.0) -> dict[str, A
     got = page.evaluate("""() => {
       window.__sampleStop = true;
       const first = performance.getEntriesByName('pidlab:first-step')[0];
-      const costTimes = window.pidlab.drawTimes.slice(window.__cost0);
+      // the page keeps the last 500 draw times: count those since Start (a length difference
+      // stops counting once the list is full)
+      const since = (times) => times.filter((t) => t >= window.__t0).length;
       return {
         first_step_ms: first ? first.startTime - window.__t0 : null,
-        cost_updates: costTimes.length,
-        traj_updates: window.pidlab.trajDrawTimes.length - window.__traj0,
+        cost_updates: since(window.pidlab.drawTimes),
+        traj_updates: since(window.pidlab.trajDrawTimes),
         partial_draws: window.__partial,
         longtasks: window.__longtasks && window.__longtasks.map(([t, d]) => [t - window.__t0, d]),
         episodes: document.querySelector('[data-plot=cost]').data[0].x.length,

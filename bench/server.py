@@ -1,7 +1,8 @@
 """Benchmark: a 52-episode catamaran session through a real ``pidlab serve`` vs a plain numpy loop.
 
 Run: ``python bench/server.py [--repeats 7]``. Starts a server on a free loopback port with a
-throw-away data dir, times ``POST /api/sessions {"plant": "catamaran"}`` until
+throw-away data dir, runs one session and waits for the server's background engine
+warm-up to end (its CPU goes idle), then times ``POST /api/sessions {"plant": "catamaran"}`` until
 ``GET /api/sessions/{id}`` reports it finished (median of ``--repeats``), times
 ``bench/learning.py``'s ``numpy_reference_session()`` (the same learning written as a plain
 numpy loop) in the same run, and prints the ratio (goal: at least 20×). It also times the
@@ -106,6 +107,22 @@ def running_server(**env: str) -> Iterator[Server]:
                 proc.wait()
 
 
+def wait_idle(pid: int, timeout: float = 60.0, window: float = 0.5) -> None:
+    """Wait until process ``pid`` uses under 5 % of a core over ``window`` seconds.
+
+    A server loads (or compiles) the engine for every plant in a background thread after
+    it answers; sessions timed while that runs share the machine with it.
+    """
+    deadline = time.monotonic() + timeout
+    last = process_cpu(pid)
+    while last is not None and time.monotonic() < deadline:
+        time.sleep(window)
+        now = process_cpu(pid)
+        if now is None or now - last < 0.05 * window:
+            return
+        last = now
+
+
 def time_session(client: httpx.Client, body: dict[str, object]) -> float:
     """Seconds from POST until GET reports the session ended."""
     start = time.perf_counter()
@@ -164,6 +181,7 @@ def main() -> None:
     learning = load_learning_bench()
     with running_server(PIDLAB_RATE="1000") as server, httpx.Client(base_url=server.url) as client:
         warm = time_session(client, body)  # first one: kernel load, probe, caches
+        wait_idle(server.proc.pid)  # the server's engine warm-up for the other plants
         cpu_start = process_cpu(server.proc.pid)
         server_times = [time_session(client, body) for _ in range(args.repeats)]
         cpu_end = process_cpu(server.proc.pid)
