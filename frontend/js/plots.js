@@ -334,17 +334,20 @@ export function stream(el, build, { fresh = false } = {}) {
   const key = structure(fig);
   if (!st || st.key !== key || !live.has(el) || !el.data || el.data.length !== fig.data.length) {
     react(el, build, fig);
-    streamed.set(el, { key, ranges, fig, busy: false, next: null, fresh: false });
+    streamed.set(el, { key, ranges, fig, busy: false, next: null, fresh: false, ticks: null, tickTimer: 0 });
     return;
   }
   const relayout = {};
+  const ticks = {};
   for (const [name, ax] of Object.entries(fig.layout)) {
     if (!AXIS_KEY.test(name)) continue;
     const was = st.fig.layout[name] || {};
     for (const k of AXIS_LIVE) {
-      if (k !== "autorange" && !sameArray(ax[k], was[k])) relayout[`${name}.${k}`] = ax[k] === undefined ? null : ax[k];
+      if (k === "autorange" || sameArray(ax[k], was[k])) continue;
+      (k === "range" ? relayout : ticks)[`${name}.${k}`] = ax[k] === undefined ? null : ax[k];
     }
   }
+  if (Object.keys(ticks).length) retick(el, st, ticks);
   const traces = [];
   const data = [];
   let renamed = false;
@@ -382,6 +385,23 @@ export function stream(el, build, { fresh = false } = {}) {
     mode: "immediate", transition: { duration: 0 }, frame: { duration: 0, redraw: false },
   }).then(once, once);
   setTimeout(once, 1000); // never wait for ever on an update Plotly dropped
+}
+
+/**
+ * New ticks for a streamed plot, applied in a task of their own (the latest ones only). A range
+ * alone is relaid out on Plotly's fast path (about 10 ms); ticks go through its defaults and take
+ * about 30 ms, which with the range and the traces' update in one task made a long one. The
+ * ticks lag the range by a task: they are the builder's values inside the data, still valid.
+ */
+function retick(el, st, ticks) {
+  st.ticks = { ...st.ticks, ...ticks };
+  if (st.tickTimer) return;
+  st.tickTimer = setTimeout(() => {
+    st.tickTimer = 0;
+    const pending = st.ticks;
+    st.ticks = null;
+    if (streamed.get(el) === st && el.isConnected && pending) P().relayout(el, pending);
+  }, 0);
 }
 
 /** Free a plot's Plotly state and listeners (call before dropping or reusing its element). */
