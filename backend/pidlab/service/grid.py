@@ -20,6 +20,7 @@ import threading
 import time
 from collections import OrderedDict
 from collections.abc import Callable, Mapping, Sequence
+from concurrent.futures import CancelledError
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -303,7 +304,14 @@ class GridManager:
                     exc = fut.exception()
                     client.cancel([f for f in futures if f not in done_futures])
                     return "failed", f"a task failed on the cluster: {exc!r}"
-                rows = fut.result()
+                try:
+                    rows = fut.result()
+                except CancelledError:
+                    # the watcher cancels every future once Stop is asked, one that had just
+                    # finished included: that is the stop, not a failure
+                    if job.cancel_requested.is_set():
+                        break
+                    raise
                 done_futures.add(fut)
                 frames = [dumps({"type": "point", **row}).decode() for row in rows]
                 with job.lock:
