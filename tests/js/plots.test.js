@@ -57,7 +57,7 @@ test("every gain trace is named input←output error and shown in the legend", (
 });
 
 test("a session still learning gets its axes before its first episode, a finished one the empty text", () => {
-  // while learning (xMax given) the plot is drawn with empty traces of the final figure's shape,
+  // while learning (xMax given) the plot is drawn with the final figure's traces, one gap each,
   // so the first episode only adds points to it (no full redraw while the session streams)
   const cost = costFigure([{ name: "PID", x: [], y: [] }], { xMax: 52 })(THEME);
   assert.equal(cost.empty, undefined);

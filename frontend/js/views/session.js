@@ -134,7 +134,7 @@ function closeSockets(v) {
   v.replayStream = null;
 }
 
-/** Drop the current session from the Lab: close its sockets, purge its plots. */
+/** Drop the current session from the Lab: close its sockets, purge its plots (unless `keepPlots`). */
 export function reset(plant = store.get("plant"), { keepPlots = false } = {}) {
   if (cur) closeSockets(cur);
   // A new session of the same plant keeps the plots' figures: its first draws then only move
