@@ -26,6 +26,8 @@ def _check(obj: Any, path: str) -> None:
         for key, value in obj.items():
             _check(value, f"{path}.{key}")
     elif isinstance(obj, (list, tuple)):
+        if obj and isinstance(obj[0], (list, tuple)) and _numeric_ok(obj, path):
+            return  # a matrix or a trajectory of numbers, all finite
         try:  # fast path: a flat list of numbers
             flat_ok = all(map(math.isfinite, obj))
         except TypeError:  # nested lists, strings, dicts: walk them
@@ -36,6 +38,33 @@ def _check(obj: Any, path: str) -> None:
                 raise NonFiniteError(f"non-finite number in list at {path or 'top level'}")
     elif isinstance(obj, np.floating) and not np.isfinite(obj):
         raise NonFiniteError(f"non-finite number at {path or 'top level'}")
+
+
+def _numeric_ok(obj: list[Any] | tuple[Any, ...], path: str) -> bool:
+    """Check a list of flat lists of numbers (a matrix, a trajectory) a row at a time.
+
+    ``True`` when every item of ``obj`` is a list of numbers, all finite; ``False`` when
+    some item is anything else (the caller walks it). Walking a 300 × 2 list element by
+    element costs ten times orjson's own encoding of it.
+    """
+    if len(obj) > 16:  # long (a trajectory): numpy converts it faster than rows are walked
+        try:
+            arr = np.asarray(obj)
+        except (ValueError, TypeError):  # ragged
+            return False
+        if arr.dtype.kind not in "fiub" or arr.ndim != 2:  # None, text, objects, deeper
+            return False
+        ok = bool(np.isfinite(arr).all())
+    else:
+        if not all(isinstance(row, (list, tuple)) for row in obj):
+            return False
+        try:
+            ok = all(all(map(math.isfinite, row)) for row in obj)
+        except TypeError:  # deeper lists, None, strings
+            return False
+    if not ok:
+        raise NonFiniteError(f"non-finite number in list at {path or 'top level'}")
+    return True
 
 
 def _default(obj: Any) -> Any:

@@ -31,14 +31,26 @@ BAD = [float("nan"), float("inf"), -float("inf")]
         lambda x: [np.float32(x)],
         lambda x: {"v": np.float32(x)},
         lambda x: np.array([1.0, x], dtype=np.float32),
+        lambda x: [[0.0, 1.0]] * 40 + [[x, 1.0]],
+        lambda x: [[0.0, None]] * 40 + [[x, 1.0]],
+        lambda x: [[[0.0, 1.0]]] * 40 + [[[1.0, x]]],
+        lambda x: [[0.0, 1.0], {1: x}],
+        lambda x: [[0.0, 1.0]] * 40 + [{1: x}],
+        lambda x: [["text", 1.0]] * 40 + [["text", x]],
     ],
     ids=["scalar", "list", "nested-list", "nested-dict", "tuple", "mixed-list", "array",
          "non-contiguous-array", "array-in-dict", "list-of-arrays", "np.float64", "np.float32-in-list",
-         "np.float32-in-dict", "float32-array"],
+         "np.float32-in-dict", "float32-array", "long-trajectory", "long-rows-with-none",
+         "long-3d-list", "row-then-int-keyed-dict", "long-rows-then-dict", "long-rows-of-text"],
 )
 def test_non_finite_is_refused(wrap, bad):
     with pytest.raises(NonFiniteError):
         dumps(wrap(bad))
+
+
+def test_nulls_and_text_inside_long_rows_are_not_refused():
+    rows = [[0.0, None]] * 40 + [["text", 1.0], [2, 3]]
+    assert loads(dumps({"rows": rows, "m": [[1, 2], [3, 4]]})) == {"rows": rows, "m": [[1, 2], [3, 4]]}
 
 
 def test_non_finite_error_is_a_value_error_naming_the_place():
