@@ -144,7 +144,9 @@ def create_app(settings: Settings | None = None) -> FastAPI:
     app.state.address_streams = StreamLimit(settings.max_address_streams)
     errors.install(app)
     app.add_middleware(GateMiddleware, gate=gate)
-    app.add_middleware(GZipMiddleware, minimum_size=1024, compresslevel=6)
+    # level 1: a finished session's 55 KB document packs to 20.2 KB in 0.5 ms, against
+    # 18.4 KB in 1.8 ms at level 6; on a lab's network the CPU is the scarcer of the two
+    app.add_middleware(GZipMiddleware, minimum_size=1024, compresslevel=1)
     for module in (health, plants, probes, simulations, boundary, convergence, sessions, stream,
                    access, analysis, vendor, presets, classroom):
         app.include_router(module.router)
