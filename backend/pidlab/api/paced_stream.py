@@ -260,7 +260,7 @@ async def _episodes(manager: SessionManager, session_id: str, live: LiveSession 
             if watcher is not None:
                 watcher.wakeup.clear()
             if hub is not None:
-                n_stored, memory, end = hub.snapshot(pos)
+                n_stored, memory, end = hub.snapshot(pos, FRAME_PAGE)
             else:
                 n_stored, memory, end = n_stored_total, [], "stored"
             if pos < n_stored:

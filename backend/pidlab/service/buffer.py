@@ -49,7 +49,7 @@ class EpisodeBuffer:
     def n_committed(self) -> int:
         return len(self.episodes) - len(self._pending)
 
-    def add(self, episode: dict[str, Any], frame: str, summary: dict[str, Any]) -> bool:
+    def add(self, episode: dict[str, Any], frame: str | bytes, summary: dict[str, Any]) -> bool:
         """Keep one episode (and the summary after it); return whether a flush is due."""
         self.episodes.append(episode)
         self._pending.append(EpisodeRow(int(episode["index"]), float(episode["cost"]),

@@ -5,6 +5,24 @@ from __future__ import annotations
 import asyncio
 import threading
 from collections import deque
+from typing import Protocol
+
+
+class Frame(Protocol):
+    """A stream frame whose JSON text may be made only when first read
+    (:class:`pidlab.service.store.frames.PackedFrame`)."""
+
+    @property
+    def text(self) -> str: ...
+
+
+class _Text:
+    """A frame that is text already."""
+
+    __slots__ = ("text",)
+
+    def __init__(self, text: str) -> None:
+        self.text = text
 
 
 class SubscriberDropped(Exception):
@@ -12,7 +30,7 @@ class SubscriberDropped(Exception):
 
 
 class Subscriber:
-    """One WebSocket's bounded queue of frames (JSON text), fed on its own event loop.
+    """One WebSocket's bounded queue of frames, fed on its own event loop.
 
     Only the event loop that created it touches the queue: the hub schedules
     :meth:`_offer` and :meth:`_finish` with ``loop.call_soon_threadsafe``. When
@@ -23,19 +41,19 @@ class Subscriber:
     def __init__(self, loop: asyncio.AbstractEventLoop, limit: int) -> None:
         self.loop = loop
         self.limit = limit
-        self._frames: deque[str] = deque()
+        self._frames: deque[Frame] = deque()
         self._wakeup = asyncio.Event()
         self._end: str | None = None
         self.dropped = False
 
-    def _offer(self, text: str) -> None:
+    def _offer(self, frame: Frame) -> None:
         if self.dropped or self._end is not None:
             return
         if len(self._frames) >= self.limit:
             self.dropped = True
             self._frames.clear()
         else:
-            self._frames.append(text)
+            self._frames.append(frame)
         self._wakeup.set()
 
     def _finish(self, end_text: str) -> None:
@@ -43,7 +61,7 @@ class Subscriber:
         self._wakeup.set()
 
     async def next(self) -> tuple[str, bool]:
-        """The next frame and whether it is the final ``end`` frame.
+        """The next frame's text and whether it is the final ``end`` frame.
 
         Raises
         ------
@@ -54,7 +72,7 @@ class Subscriber:
             if self.dropped:
                 raise SubscriberDropped
             if self._frames:
-                return self._frames.popleft(), False
+                return self._frames.popleft().text, False
             if self._end is not None:
                 return self._end, True
             self._wakeup.clear()
@@ -73,7 +91,7 @@ class Watcher:
         self.loop = loop
         self.wakeup = asyncio.Event()
 
-    def _offer(self, text: str) -> None:
+    def _offer(self, frame: Frame) -> None:
         self.wakeup.set()
 
     def _finish(self, end_text: str) -> None:
@@ -94,7 +112,7 @@ class Hub:
 
     def __init__(self) -> None:
         self._lock = threading.Lock()
-        self._frames: list[str] = []
+        self._frames: list[Frame] = []
         self._n_stored = 0
         self._subscribers: set[Subscriber] = set()
         self._end: str | None = None
@@ -123,7 +141,7 @@ class Hub:
                 sub._finish(self._end)
             else:
                 self._subscribers.add(sub)
-        return n_stored, backlog, sub
+        return n_stored, [frame.text for frame in backlog], sub
 
     def watch(self) -> Watcher:
         """Register a :class:`Watcher` on the running loop (forget it with ``unsubscribe``)."""
@@ -133,15 +151,18 @@ class Hub:
                 self._subscribers.add(watcher)  # type: ignore[arg-type]  # same two callbacks
         return watcher
 
-    def snapshot(self, after: int) -> tuple[int, list[str], str | None]:
-        """(n_stored, the in-memory frames after position ``after``, the end frame or None).
+    def snapshot(self, after: int, limit: int | None = None) -> tuple[int, list[str], str | None]:
+        """(n_stored, the texts of the in-memory frames after position ``after`` (at most
+        ``limit``), the end frame or None).
 
         Positions count published frames from 1 (a session's episode indices). Frames up
         to ``n_stored`` are in the store only; the list starts at ``max(after, n_stored) + 1``.
         """
         with self._lock:
             skip = max(0, after - self._n_stored)
-            return self._n_stored, self._frames[skip:], self._end
+            frames = self._frames[skip:] if limit is None else self._frames[skip:skip + limit]
+            n_stored, end = self._n_stored, self._end
+        return n_stored, [frame.text for frame in frames], end
 
     def persisted(self, n: int) -> None:
         """The first ``n`` frames are committed to the store: stop holding them."""
@@ -156,13 +177,24 @@ class Hub:
         with self._lock:
             self._subscribers.discard(sub)
 
-    def publish(self, text: str) -> None:
-        """Hand one frame to every subscriber (thread-safe, never blocks on a reader)."""
+    def publish(self, frame: Frame | str) -> None:
+        """Hand one frame to every subscriber (thread-safe, never blocks on a reader).
+
+        A frame that has live subscribers gets its text made here, on the publishing
+        thread, rather than on their event loop; one nobody reads yet stays unmade.
+        """
+        item: Frame = _Text(frame) if isinstance(frame, str) else frame
         with self._lock:
             if self._end is not None:
                 return
-            self._frames.append(text)
-            self._schedule("_offer", text)
+            read = any(isinstance(sub, Subscriber) for sub in self._subscribers)
+        if read:
+            item.text  # noqa: B018  (made now, once, for every subscriber)
+        with self._lock:
+            if self._end is not None:
+                return
+            self._frames.append(item)
+            self._schedule("_offer", item)
 
     def close(self, end_text: str) -> None:
         """Send the final frame to everyone; later subscribers get it straight away."""
@@ -173,7 +205,7 @@ class Hub:
             self._schedule("_finish", end_text)
             self._subscribers.clear()
 
-    def _schedule(self, method: str, text: str) -> None:
+    def _schedule(self, method: str, text: Frame | str) -> None:
         dead = []
         for sub in self._subscribers:
             try:

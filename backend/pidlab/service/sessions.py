@@ -6,7 +6,7 @@ whenever a place frees, the scheduler picks what starts next and the manager giv
 a :class:`concurrent.futures.ThreadPoolExecutor`. Numba kernels release the GIL, so the
 workers run in parallel and the event loop stays responsive.
 
-Each episode's frame is encoded, kept and (when due) committed on one writer thread, while
+Each episode's frame is packed, kept and (when due) committed on one writer thread, while
 the session's worker runs the next episode; the worker waits for its writes before it
 records the session's end, so the end is still committed after every episode.
 
@@ -38,6 +38,7 @@ from pidlab.service.limits import LimitExceeded
 from pidlab.service.scheduler import LIGHT_COST, FairScheduler, Ticket
 from pidlab.service.settings import Settings
 from pidlab.service.store import SessionRow, Store, new_id
+from pidlab.service.store.frames import PackedFrame
 
 log = logging.getLogger("pidlab.sessions")
 
@@ -440,15 +441,15 @@ class SessionManager:
                                          status=SessionStatus.RUNNING)
 
     def _record(self, s: LiveSession, record: Any, summary: dict[str, Any]) -> None:
-        """Encode one episode's frame, keep it, commit when due, then publish it."""
+        """Pack one episode's frame, keep it, commit when due, then publish it."""
         episode = record.to_dict()
-        frame = dumps(record.to_frame()).decode()
+        frame = PackedFrame(record.to_frame())
         with s.lock:
             if s.closed:
                 s.run.stop()
                 return
             s.state.updated_at = self._clock.time()
-            if s.buffer.add(episode, frame, summary):
+            if s.buffer.add(episode, frame.blob, summary):
                 self._flush(s)
             committed = s.buffer.n_committed
         s.hub.publish(frame)

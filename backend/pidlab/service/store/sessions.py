@@ -9,6 +9,7 @@ from typing import TYPE_CHECKING, Any
 
 from pidlab.core.status import SessionStatus
 from pidlab.encoding import dumps, loads
+from pidlab.service.store import frames as stored_frames
 
 if TYPE_CHECKING:
     from pidlab.service.store.db import Database
@@ -54,12 +55,13 @@ UNSET: Any = _Unset()
 
 @dataclass(frozen=True)
 class EpisodeRow:
-    """One finished episode as stored: cost, gains and the (decimated) stream frame."""
+    """One finished episode as stored: cost, gains and the (decimated) stream frame,
+    packed (:func:`pidlab.service.store.frames.pack`) or as JSON text."""
 
     index: int
     cost: float
     gains: dict[str, Any]
-    frame: str
+    frame: str | bytes
 
 
 @dataclass(frozen=True)
@@ -253,7 +255,7 @@ class SessionRepository:
                 "SELECT frame FROM episodes WHERE session_id = ? AND idx > ? ORDER BY idx"
                 " LIMIT ?", (session_id, after, limit),
             ).fetchall()
-        return [str(r["frame"]) for r in rows]
+        return [stored_frames.text(r["frame"]) for r in rows]
 
     def frame_pages(self, session_id: str, *, count: int,
                     page: int = FRAME_PAGE) -> Iterator[list[tuple[int, str]]]:
@@ -273,7 +275,7 @@ class SessionRepository:
                 ).fetchall()
             if not rows:
                 return
-            yield [(int(r["idx"]), str(r["frame"])) for r in rows]
+            yield [(int(r["idx"]), stored_frames.text(r["frame"])) for r in rows]
             after = int(rows[-1]["idx"])
             left = left - len(rows) if left > 0 else left
 

@@ -1,0 +1,114 @@
+"""Episode stream frames as stored: numbers packed in binary, JSON text made when read.
+
+A frame is mostly arrays (the decimated ``t``, ``y``, ``u`` and, for the paced stream, the
+gains at those samples). Encoding one as JSON costs 80–250 µs of formatting numbers, which
+a session paid for every episode on the writer thread whether or not anyone ever read the
+frame. Packed, the same frame is the arrays' bytes behind a small JSON skeleton (about
+45 % of the text's size) and costs a few microseconds; its text is made the first time a
+reader asks for it, and is byte for byte the text the frame's values encode to.
+
+The layout: ``MAGIC``, the skeleton's length (4 bytes, little-endian), the skeleton (the
+frame as JSON with each array replaced by ``{"\\u0000array": [dtype, shape]}``), then the
+arrays' bytes in the order the skeleton names them. Frames stored as JSON text by
+earlier versions are read as they are.
+"""
+
+from __future__ import annotations
+
+import threading
+from functools import lru_cache
+from typing import Any
+
+import numpy as np
+
+from pidlab.encoding import NonFiniteError, dumps, loads
+
+MAGIC = b"PLF1"
+_ARRAY = "\0array"  # a key no frame has: the skeleton's placeholder for an array
+#: Stored frames whose text was made lately, kept for the next reader (a class watching
+#: one session reads the same frames many times); about 17 kB each.
+TEXT_CACHE = 512
+
+
+def pack(values: dict[str, Any]) -> bytes:
+    """The stored form of a frame's ``values`` (numbers must be finite, as in JSON)."""
+    arrays: list[np.ndarray] = []
+
+    def strip(value: Any) -> Any:
+        if isinstance(value, np.ndarray):
+            array = np.ascontiguousarray(value)
+            if array.dtype.kind in "fc" and not np.isfinite(array).all():
+                raise NonFiniteError("non-finite number in an episode frame's arrays")
+            arrays.append(array)
+            return {_ARRAY: [array.dtype.str, list(array.shape)]}
+        if isinstance(value, dict):
+            return {k: strip(v) for k, v in value.items()}
+        return value
+
+    skeleton = dumps(strip(values))  # refuses a non-finite number outside the arrays
+    return b"".join([MAGIC, len(skeleton).to_bytes(4, "little"), skeleton,
+                     *(a.tobytes() for a in arrays)])
+
+
+def unpack(blob: bytes) -> dict[str, Any]:
+    """The frame's values (arrays read-only, on ``blob``'s memory) from :func:`pack`'s bytes."""
+    if blob[:4] != MAGIC:
+        raise ValueError("not a packed episode frame")
+    size = int.from_bytes(blob[4:8], "little")
+    offset = 8 + size
+
+    def fill(value: Any) -> Any:
+        nonlocal offset
+        if isinstance(value, dict):
+            spec = value.get(_ARRAY)
+            if spec is not None and len(value) == 1:
+                dtype, shape = np.dtype(spec[0]), tuple(spec[1])
+                count = int(np.prod(shape, dtype=np.int64))
+                array = np.frombuffer(blob, dtype, count, offset).reshape(shape)
+                offset += count * dtype.itemsize
+                return array
+            return {k: fill(v) for k, v in value.items()}
+        return value
+
+    values: dict[str, Any] = fill(loads(blob[8:8 + size]))
+    if offset != len(blob):
+        raise ValueError("a packed episode frame's arrays do not fill it")
+    return values
+
+
+@lru_cache(maxsize=TEXT_CACHE)
+def _packed_text(blob: bytes) -> str:
+    return dumps(unpack(blob)).decode()
+
+
+def text(stored: str | bytes) -> str:
+    """A stored frame as the JSON text the stream sends (packed or, from before, text)."""
+    if isinstance(stored, str):
+        return stored
+    return _packed_text(bytes(stored))
+
+
+class PackedFrame:
+    """One episode's frame on its way to the store and to the live stream's readers.
+
+    Packed at once (cheap); its JSON text is made on first use and kept, so however many
+    readers a live session has, it is encoded once, and not at all when nobody reads it
+    before it is stored. Thread-safe: the text is made under a lock, once.
+    """
+
+    __slots__ = ("blob", "_values", "_text", "_lock")
+
+    def __init__(self, values: dict[str, Any]) -> None:
+        self.blob = pack(values)
+        self._values: dict[str, Any] | None = values
+        self._text: str | None = None
+        self._lock = threading.Lock()
+
+    @property
+    def text(self) -> str:
+        if self._text is None:
+            with self._lock:
+                if self._text is None:
+                    self._text = dumps(self._values).decode()
+                    self._values = None  # the text is all that is needed from now on
+        return self._text
