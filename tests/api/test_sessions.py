@@ -144,6 +144,30 @@ def test_owners_listing_and_permissions(server: LiveServer) -> None:
     assert closed.value.rcvd is not None and closed.value.rcvd.code == 4404
 
 
+def test_an_ended_sessions_document_is_kept_encoded_and_stays_true(server: LiveServer) -> None:
+    """The second read of an ended session comes from the manager's cache of encoded
+    documents: byte for byte the first, equal to the export (built afresh from the store),
+    and still per reader (``mine``), renamed, owner-renamed and deleted as it happens."""
+    alice, bob = server.client(), server.client()
+    sid = start(alice, {"plant": "catamaran", "max_episodes": 3})
+    wait_until_done(alice, sid)
+    first, second = (alice.get(f"/api/sessions/{sid}") for _ in range(2))
+    assert first.content == second.content
+    doc = orjson.loads(first.content)
+    assert doc["status"] == "max_episodes" and len(doc["episodes"]) == 3 and doc["mine"] is True
+    exported = orjson.loads(alice.get(f"/api/sessions/{sid}/export").content)
+    assert exported == doc
+    assert list(exported) == list(doc)  # the same keys in the same order
+    theirs = orjson.loads(bob.get(f"/api/sessions/{sid}").content)
+    assert theirs["mine"] is False and {**theirs, "mine": True} == doc
+    assert alice.patch(f"/api/sessions/{sid}", json={"name": "run A"}).status_code == 200
+    assert alice.get(f"/api/sessions/{sid}").json()["name"] == "run A"
+    assert alice.put("/api/me", json={"name": "Alice"}).status_code == 200
+    assert bob.get(f"/api/sessions/{sid}").json()["owner"] == "Alice"
+    assert alice.delete(f"/api/sessions/{sid}").status_code == 204
+    assert bob.get(f"/api/sessions/{sid}").status_code == 404
+
+
 def test_export_json_and_csv(client: httpx.Client) -> None:
     sid = start(client, {"plant": "catamaran", "max_episodes": 5})
     doc = wait_until_done(client, sid)

@@ -7,6 +7,7 @@ from typing import Any
 
 from pydantic import BaseModel
 
+from pidlab.encoding import dumps
 from pidlab.service.identity import Credentials, Identity
 from pidlab.service.sessions import SessionView
 from pidlab.service.store import Store
@@ -47,11 +48,26 @@ def owner_names(store: Store, credentials: Credentials, owners: list[str]) -> di
 
 def session_document(view: SessionView, viewer: Identity, owner: str) -> dict[str, Any]:
     """``GET /api/sessions/{id}``: the core's document plus the service's fields."""
+    return {**view.document, **service_fields(view.owner, view.created_at, view.updated_at,
+                                              view.queue_position, viewer, owner)}
+
+
+def service_fields(owner_id: str, created_at: float, updated_at: float,
+                   queue_position: int | None, viewer: Identity, owner: str) -> dict[str, Any]:
+    """The fields the service adds to a session's core document, in the order they follow it."""
     return {
-        **view.document,
-        "created_at": iso(view.created_at),
-        "updated_at": iso(view.updated_at),
-        "mine": view.owner == viewer.id,
+        "created_at": iso(created_at),
+        "updated_at": iso(updated_at),
+        "mine": owner_id == viewer.id,
         "owner": owner,
-        "queue_position": view.queue_position,
+        "queue_position": queue_position,
     }
+
+
+def joined(document: bytes, fields: dict[str, Any]) -> bytes:
+    """``document`` (an encoded JSON object) with ``fields`` appended, as one JSON object:
+    the bytes ``dumps({**doc, **fields})`` gives when no key of ``fields`` is in ``doc``."""
+    if not fields:
+        return document
+    tail = dumps(fields)
+    return document[:-1] + (b"," if document != b"{}" else b"") + tail[1:]

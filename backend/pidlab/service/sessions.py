@@ -21,7 +21,7 @@ from __future__ import annotations
 import asyncio
 import logging
 import threading
-from collections import deque
+from collections import OrderedDict, deque
 from collections.abc import Callable
 from concurrent.futures import Future, ThreadPoolExecutor
 from dataclasses import dataclass, field
@@ -39,6 +39,7 @@ from pidlab.service.scheduler import LIGHT_COST, FairScheduler, Ticket
 from pidlab.service.settings import Settings
 from pidlab.service.store import SessionRow, Store, new_id
 from pidlab.service.store.frames import PackedFrame
+from pidlab.service.store.sessions import SessionSummary
 
 log = logging.getLogger("pidlab.sessions")
 
@@ -52,6 +53,9 @@ REASON_SHUTDOWN_QUEUED = "the server shut down before this session started"
 REASON_STOPPED_QUEUED = "stopped by the user before it started"
 REASON_DELETED = "the session was deleted"
 REASON_UNSTORABLE = "the session's results held a number that is not finite; its episodes are kept"
+
+#: Ended sessions whose encoded document is kept (a 52-episode catamaran one: 55 kB).
+ENDED_DOCUMENTS = 64
 
 
 class SessionRunLike(Protocol):
@@ -200,6 +204,8 @@ class SessionManager:
         self._mean_seconds = 2.0
         # paced streams of waiting sessions, woken when the queue changes (queue frames)
         self._queue_watchers: set[Watcher] = set()
+        # id → (updated_at, encoded document) of ended sessions, least recently read first
+        self._ended: OrderedDict[str, tuple[float, bytes]] = OrderedDict()
         self.recovered = store.sessions.recover_interrupted(
             now=clock.time(), running_reason=REASON_DIED_RUNNING,
             queued_reason=REASON_DIED_QUEUED,
@@ -265,6 +271,39 @@ class SessionManager:
                     return _live_view(s, position)
         row = self.store.sessions.get(session_id)
         return None if row is None else stored_view(row, self.store)
+
+    def ended_document(self, session_id: str) -> tuple[SessionSummary, bytes] | None:
+        """(stored columns, encoded core document) of a session that has ended, else ``None``
+        (no such session, or it is live: ask :meth:`view`).
+
+        An ended session's document never changes (its name and its owner's name are not
+        part of it), so it is read from the store and encoded once, then kept for the
+        next readers; the small columns are read every time, so a deleted session is gone
+        at once and a session that was stored again (``updated_at``) is read again.
+        """
+        s = self.active(session_id)
+        if s is not None:
+            with s.lock:
+                if not s.closed:
+                    return None
+        head = self.store.sessions.head(session_id)
+        if head is None or not SessionStatus(head.status).terminal:
+            return None
+        with self._lock:
+            cached = self._ended.get(session_id)
+            if cached is not None and cached[0] == head.updated_at:
+                self._ended.move_to_end(session_id)
+                return head, cached[1]
+        row = self.store.sessions.get(session_id)
+        if row is None or row.updated_at != head.updated_at:
+            return None  # deleted or written meanwhile: the caller reads it afresh
+        body = dumps(stored_view(row, self.store).document)
+        with self._lock:
+            self._ended[session_id] = (head.updated_at, body)
+            self._ended.move_to_end(session_id)
+            while len(self._ended) > ENDED_DOCUMENTS:
+                self._ended.popitem(last=False)
+        return head, body
 
     def overlay(self, session_id: str) -> tuple[str, int, float | None, float] | None:
         """Live (status, n_episodes, best_cost, updated_at) for a listing, if active."""
@@ -376,6 +415,7 @@ class SessionManager:
             s = self._live.pop(session_id, None)
             if s is not None and self._scheduler.discard(session_id):
                 self._queue_changed()
+            self._ended.pop(session_id, None)
         if s is not None:
             with s.lock:
                 s.closed = True

@@ -11,7 +11,7 @@ from starlette.concurrency import run_in_threadpool
 from starlette.responses import Response
 
 from pidlab.api.deps import CoreDep, CredentialsDep, IdentityDep, ManagerDep
-from pidlab.api.present import iso, owner_names, session_document
+from pidlab.api.present import iso, joined, owner_names, service_fields, session_document
 from pidlab.api.problems import Conflict, Forbidden, NotFound
 from pidlab.api.responses import JSONResponse, RawJSONResponse, download
 from pidlab.api.routes.access import clean_name
@@ -55,14 +55,27 @@ def hidden_from(identity: Identity, owner: str, private_sessions: bool) -> bool:
 
 
 def _document(manager: SessionManager, credentials: Credentials, identity: Identity,
-              session_id: str, private_sessions: bool = False
-              ) -> tuple[SessionView, bytes] | None:
+              session_id: str, private_sessions: bool = False) -> bytes | None:
+    """The encoded session document (``None``: no such session, or hidden from ``identity``).
+
+    An ended session's core document comes encoded from the manager's cache; the fields
+    that depend on who asks, or that change (the names), are added to it each time.
+    """
+    ended = manager.ended_document(session_id)
+    if ended is not None:
+        head, core = ended
+        if hidden_from(identity, head.owner, private_sessions):
+            return None
+        fields = service_fields(head.owner, head.created_at, head.updated_at, None, identity,
+                                _owner(manager.store, credentials, head.owner))
+        fields["name"] = manager.store.sessions.name(session_id)
+        return joined(core, fields)
     view = manager.view(session_id)
     if view is None or hidden_from(identity, view.owner, private_sessions):
         return None
     doc = session_document(view, identity, _owner(manager.store, credentials, view.owner))
     doc["name"] = manager.store.sessions.name(session_id)
-    return view, dumps(doc)
+    return dumps(doc)
 
 
 @router.post("", status_code=201, response_model=SessionCreated,
@@ -143,7 +156,7 @@ async def get_session(session_id: str, request: Request, manager: ManagerDep,
                                     private(request))
     if found is None:
         raise NotFound(_NO_SUCH)
-    return RawJSONResponse(found[1])
+    return RawJSONResponse(found)
 
 
 @router.patch("/{session_id}", response_model=SessionDocument,
@@ -161,7 +174,7 @@ async def rename_session(session_id: str, body: SessionPatch, request: Request,
     found = await run_in_threadpool(_document, manager, credentials, identity, session_id)
     if found is None:  # deleted meanwhile
         raise NotFound(_NO_SUCH)
-    return RawJSONResponse(found[1])
+    return RawJSONResponse(found)
 
 
 @router.post("/{session_id}/stop", response_model=SessionDocument,
@@ -178,7 +191,7 @@ async def stop_session(session_id: str, manager: ManagerDep, credentials: Creden
     found = await run_in_threadpool(_document, manager, credentials, identity, session_id)
     if found is None:  # deleted meanwhile
         raise NotFound(_NO_SUCH)
-    return RawJSONResponse(found[1])
+    return RawJSONResponse(found)
 
 
 @router.delete("/{session_id}", status_code=204, response_class=Response,

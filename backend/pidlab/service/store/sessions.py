@@ -223,6 +223,13 @@ class SessionRepository:
         return SessionRow(**_summary(row).__dict__,
                           summary={**loads(row["setup"]), **loads(row["progress"])})
 
+    def head(self, session_id: str) -> SessionSummary | None:
+        """The session's small columns only (no summary, no episodes), or ``None``."""
+        with self._db.read() as conn:
+            row = conn.execute(f"SELECT {_SUMMARY_COLUMNS} FROM sessions WHERE id = ?",
+                               (session_id,)).fetchone()
+        return None if row is None else _summary(row)
+
     def owner(self, session_id: str) -> str | None:
         """Who owns the session, or ``None`` if there is no such session."""
         with self._db.read() as conn:
