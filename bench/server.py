@@ -6,11 +6,13 @@ warm-up to end (its CPU goes idle), then times ``POST /api/sessions {"plant": "c
 ``GET /api/sessions/{id}`` reports it finished (median of ``--repeats``), times
 ``bench/learning.py``'s ``numpy_reference_session()`` (the same learning written as a plain
 numpy loop) in the same run, and prints the ratio (goal: at least 20×). It also times the
-same session run in-process by the core alone (``jobs.prepare_session`` → episodes →
-``outcome()``, what the server's worker does minus the service) and prints server / core
-(issue 8's goal: at most 2×). On Linux it also prints the CPU time the server process
-spends per session beside the core's own, which a loaded machine disturbs less than the
-wall-clock times. Nothing is asserted.
+same session run in-process by the core alone (``jobs.prepare_session`` with the gains
+sampled for the stream, as the server prepares it → episodes → ``outcome()``: what the
+server's worker does minus the service) and prints server / core (issue 8's goal: at most
+2×). The server, stream and core sessions are timed in turn, one of each per round, so a
+drift in the machine's speed shows in all three alike. On Linux it also prints the CPU time
+the server process spends per session beside the core's own, which a loaded machine
+disturbs less than the wall-clock times. Nothing is asserted.
 """
 
 from __future__ import annotations
@@ -165,7 +167,7 @@ def time_core_session(body: dict[str, object]) -> float:
     from pidlab.core import jobs
 
     start = time.perf_counter()
-    run = jobs.prepare_session(dict(body))
+    run = jobs.prepare_session(dict(body), sample_gains=True)  # as the server prepares it
     for _ in run:
         pass
     run.outcome()
@@ -179,17 +181,28 @@ def main() -> None:
     args = parser.parse_args()
     body = {"plant": "catamaran"}
     learning = load_learning_bench()
+    server_times, stream_times, core_times = [], [], []
+    server_cpu: float | None = 0.0
+    own_cpu = 0.0
     with running_server(PIDLAB_RATE="1000") as server, httpx.Client(base_url=server.url) as client:
         warm = time_session(client, body)  # first one: kernel load, probe, caches
+        time_core_session(body)  # warm-up: kernel load in this process
         wait_idle(server.proc.pid)  # the server's engine warm-up for the other plants
-        cpu_start = process_cpu(server.proc.pid)
-        server_times = [time_session(client, body) for _ in range(args.repeats)]
-        cpu_end = process_cpu(server.proc.pid)
-        stream_times = [time_session_stream(client, server.ws, body) for _ in range(args.repeats)]
-    time_core_session(body)  # warm-up: kernel load in this process
-    own_start = time.process_time()
-    core_times = [time_core_session(body) for _ in range(args.repeats)]
-    own_cpu = (time.process_time() - own_start) / args.repeats
+        # interleaved, one of each per round: this machine's speed drifts (a session's core
+        # time doubles for minutes at a stretch), so each ratio compares the same stretches
+        for _ in range(args.repeats):
+            before = process_cpu(server.proc.pid)
+            server_times.append(time_session(client, body))
+            after = process_cpu(server.proc.pid)
+            if server_cpu is not None and before is not None and after is not None:
+                server_cpu += after - before
+            else:
+                server_cpu = None
+            stream_times.append(time_session_stream(client, server.ws, body))
+            own_start = time.process_time()
+            core_times.append(time_core_session(body))
+            own_cpu += time.process_time() - own_start
+    own_cpu /= args.repeats
     numpy_times = []
     for _ in range(max(3, args.repeats // 2)):
         start = time.perf_counter()
@@ -206,8 +219,8 @@ def main() -> None:
     print(f"ratio numpy / server: {t_numpy / t_server:.1f}x (goal >= 20x)")
     print(f"ratio server / core:  {t_server / t_core:.2f}x polling GET every 5 ms, "
           f"{t_stream / t_core:.2f}x by the stream (goal <= 2x)")
-    if cpu_start is not None and cpu_end is not None:
-        server_cpu = (cpu_end - cpu_start) / args.repeats
+    if server_cpu is not None:
+        server_cpu /= args.repeats
         print(f"CPU per session: server process {server_cpu * 1e3:.1f} ms (polled), core "
               f"{own_cpu * 1e3:.1f} ms; ratio {server_cpu / own_cpu:.2f}x")
 
