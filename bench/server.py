@@ -178,8 +178,13 @@ def time_core_session(body: dict[str, object]) -> float:
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--repeats", type=int, default=7)
+    parser.add_argument("--max-episodes", type=int, default=None,
+                        help="a longer (or shorter) session than the default 52 episodes, to "
+                             "tell the service's cost per session from its cost per episode")
     args = parser.parse_args()
-    body = {"plant": "catamaran"}
+    body: dict[str, object] = {"plant": "catamaran"}
+    if args.max_episodes is not None:
+        body["max_episodes"] = args.max_episodes
     learning = load_learning_bench()
     server_times, stream_times, core_times = [], [], []
     server_cpu: float | None = 0.0
@@ -203,20 +208,23 @@ def main() -> None:
             core_times.append(time_core_session(body))
             own_cpu += time.process_time() - own_start
     own_cpu /= args.repeats
-    numpy_times = []
-    for _ in range(max(3, args.repeats // 2)):
-        start = time.perf_counter()
-        learning.numpy_reference_session()
-        numpy_times.append(time.perf_counter() - start)
-    t_server, t_numpy = statistics.median(server_times), statistics.median(numpy_times)
+    t_server = statistics.median(server_times)
     t_core = statistics.median(core_times)
     t_stream = statistics.median(stream_times)
     print(f"first session through the server (warm-up):          {warm * 1e3:8.1f} ms")
     print(f"server session, POST → finished (median of {args.repeats}):     {t_server * 1e3:8.1f} ms")
-    print(f"plain numpy loop, 52 episodes (median of {len(numpy_times)}):        {t_numpy * 1e3:8.1f} ms")
     print(f"server session, POST → end frame on the stream (median): {t_stream * 1e3:8.1f} ms")
     print(f"core alone, in-process (median of {args.repeats}):            {t_core * 1e3:8.1f} ms")
-    print(f"ratio numpy / server: {t_numpy / t_server:.1f}x (goal >= 20x)")
+    if args.max_episodes is None:  # the numpy loop is the default 52-episode session
+        numpy_times = []
+        for _ in range(max(3, args.repeats // 2)):
+            start = time.perf_counter()
+            learning.numpy_reference_session()
+            numpy_times.append(time.perf_counter() - start)
+        t_numpy = statistics.median(numpy_times)
+        print(f"plain numpy loop, 52 episodes (median of {len(numpy_times)}):        "
+              f"{t_numpy * 1e3:8.1f} ms")
+        print(f"ratio numpy / server: {t_numpy / t_server:.1f}x (goal >= 20x)")
     print(f"ratio server / core:  {t_server / t_core:.2f}x polling GET every 5 ms, "
           f"{t_stream / t_core:.2f}x by the stream (goal <= 2x)")
     if server_cpu is not None:
