@@ -13,7 +13,7 @@ import pytest
 from pidlab.core.errors import ParameterError
 from pidlab.service.buffer import FLUSH_SECONDS
 from pidlab.service.limits import LimitExceeded
-from pidlab.service.sessions import REASON_STOPPED_QUEUED, SessionManager
+from pidlab.service.sessions import REASON_STOPPED_QUEUED, WRITER_BATCH_SECONDS, SessionManager
 from pidlab.service.settings import Settings
 from pidlab.service.store import Store
 
@@ -32,10 +32,14 @@ def clock() -> FakeClock:
     return FakeClock()
 
 
-def manager(store: Store, clock: FakeClock, **settings: Any) -> SessionManager:
+def manager(store: Store, clock: FakeClock, writer_batch: float = 0.0,
+            **settings: Any) -> SessionManager:
+    """A manager on ``clock``; by default every episode goes to the writer at once (the
+    fake clock stands still while a fake episode runs, so a batch would wait for the end)."""
     values: dict[str, Any] = {"data_dir": store.path.parent, "max_running": 1}
     values.update(settings)
-    return SessionManager(store, Settings(**values), clock=clock, light_cost=1000.0)
+    return SessionManager(store, Settings(**values), clock=clock, light_cost=1000.0,
+                          writer_batch=writer_batch)
 
 
 def columns(store: Store, sid: str) -> tuple[str, str, int]:
@@ -73,6 +77,37 @@ def test_flush_policy_on_the_injected_clock(store: Store, clock: FakeClock) -> N
     assert [e["index"] for e in view.document["episodes"]] == [1, 2, 3, 4, 5, 6]
     assert view.document["comparison"] == {"pid": {"iae": [1.0]}}
     assert store.sessions.best_trajectory(s.id) is not None
+    m.shutdown()
+
+
+def test_episodes_reach_the_writer_in_batches_on_the_injected_clock(store: Store,
+                                                                    clock: FakeClock) -> None:
+    m = manager(store, clock, writer_batch=WRITER_BATCH_SECONDS)
+    run = FakeRun(episodes=7, gated=True)
+    s = m.submit(run, owner="alice")
+    run.step()
+    wait_for(lambda: s.hub.n_frames == 1)  # the first episode is handed over at once
+    run.step(2)
+    wait_for(lambda: run.produced == 3)
+    run.step()  # the fourth runs; the clock has not moved: episodes 2 to 4 are held
+    wait_for(lambda: run.produced == 4)
+    assert s.hub.n_frames == 1
+    assert m.view(s.id).n_episodes == 1  # type: ignore[union-attr]  # readers see the same
+    clock.advance(WRITER_BATCH_SECONDS)
+    run.step()  # the fifth ends a batch's time after the first: 2 to 5 go together
+    wait_for(lambda: s.hub.n_frames == 5)
+    assert [e["index"] for e in m.view(s.id).document["episodes"]] == [1, 2, 3, 4, 5]  # type: ignore[union-attr]
+    clock.advance(10 * WRITER_BATCH_SECONDS)  # a long episode is handed over when it ends
+    run.step()
+    wait_for(lambda: s.hub.n_frames == 6)
+    run.step()  # the last one, held, goes with the end of the episodes
+    assert s.ended.wait(30)
+    view = m.view(s.id)
+    assert view is not None and view.status == "max_episodes"
+    assert [e["index"] for e in view.document["episodes"]] == [1, 2, 3, 4, 5, 6, 7]
+    assert store.sessions.frames(s.id) == [
+        f'{{"type":"episode","index":{i},"cost":{100.0 / i},"gains":{{"Kp":[[{float(i)}]]}},'
+        '"t":[0.0],"y":[[0.0]],"u":[[0.0]]}' for i in range(1, 8)]
     m.shutdown()
 
 

@@ -7,8 +7,9 @@ a :class:`concurrent.futures.ThreadPoolExecutor`. Numba kernels release the GIL,
 workers run in parallel and the event loop stays responsive.
 
 Each episode's frame is packed, kept and (when due) committed on one writer thread, while
-the session's worker runs the next episode; the worker waits for its writes before it
-records the session's end, so the end is still committed after every episode.
+the session's worker runs the next episodes (handed over in batches, at most every
+:data:`WRITER_BATCH_SECONDS`); the worker waits for its writes before it records the
+session's end, so the end is still committed after every episode.
 
 Locks: the manager's lock guards only in-memory structures and is never held across a
 database write (the event loop takes it, for ``/api/health`` and the stream). Each live
@@ -20,6 +21,7 @@ from __future__ import annotations
 
 import asyncio
 import logging
+import math
 import threading
 from collections import OrderedDict, deque
 from collections.abc import Callable
@@ -56,6 +58,15 @@ REASON_UNSTORABLE = "the session's results held a number that is not finite; its
 
 #: Ended sessions whose encoded document is kept (a 52-episode catamaran one: 55 kB).
 ENDED_DOCUMENTS = 64
+
+#: A worker hands its episodes to the writer thread at most this often (the first one at
+#: once, every one held at the end of the episodes). Woken for every episode, the writer
+#: and the worker took turns at the interpreter lock and the CPU 52 times in a 30 ms
+#: catamaran session; in batches, in-process sessions timed alternately with and without
+#: took 27 against 34 ms, and 35 against 40 ms, in two runs (through a server, where the
+#: event loop takes its own turns, 3–8 % less). An episode that takes longer than this is
+#: handed over at once; a short one waits for at most the next episode.
+WRITER_BATCH_SECONDS = 0.005
 
 
 class SessionRunLike(Protocol):
@@ -187,10 +198,12 @@ class SessionManager:
     """
 
     def __init__(self, store: Store, settings: Settings, *, clock: Clock = SYSTEM_CLOCK,
-                 light_cost: float = LIGHT_COST) -> None:
+                 light_cost: float = LIGHT_COST,
+                 writer_batch: float = WRITER_BATCH_SECONDS) -> None:
         self.store = store
         self.settings = settings
         self._clock = clock
+        self._writer_batch = writer_batch
         self._lock = threading.Lock()
         self._live: dict[str, LiveSession] = {}
         self._reserved: list[SessionInfo] = []  # admitted, row being written
@@ -451,15 +464,30 @@ class SessionManager:
                 return
             s.state = SessionState(SessionStatus.RUNNING, None, self._clock.time())
         writes = _Writes(self._writer)
+        batch: list[tuple[Any, dict[str, Any]]] = []
+        handed = -math.inf
         try:
             writes.add(self._save_running, s)
             for record in s.run:
-                writes.add(self._record, s, record, s.run.summary())
+                batch.append((record, s.run.summary()))
+                now = self._clock.monotonic()
+                if now - handed >= self._writer_batch:
+                    writes.add(self._record, s, batch)
+                    batch, handed = [], now
+            if batch:
+                writes.add(self._record, s, batch)
+                batch = []
             writes.add(self._flush_pending, s)  # overlaps the comparison computed next
             status, reason = SessionStatus(s.run.status), s.run.reason
             summary = s.run.outcome()
             writes.wait()
         except Exception as exc:
+            if batch:  # the episodes run so far are kept, as with any failure
+                try:
+                    writes.add(self._record, s, batch)
+                except Exception:  # deliberate: the first error is the one reported
+                    log.debug("session %s: its last episodes were not written", s.id[:8],
+                              exc_info=True)
             writes.wait_quietly()  # nothing of this session is written after its end
             log.exception("session %s failed", s.id[:8])
             status, reason, summary = SessionStatus.FAILED, f"internal error: {exc!r}", \
@@ -480,20 +508,22 @@ class SessionManager:
                 self.store.sessions.save(s.id, updated_at=s.state.updated_at,
                                          status=SessionStatus.RUNNING)
 
-    def _record(self, s: LiveSession, record: Any, summary: dict[str, Any]) -> None:
-        """Pack one episode's frame, keep it, commit when due, then publish it."""
-        episode = record.to_dict()
-        frame = PackedFrame(record.to_frame())
-        with s.lock:
-            if s.closed:
-                s.run.stop()
-                return
-            s.state.updated_at = self._clock.time()
-            if s.buffer.add(episode, frame.blob, summary):
-                self._flush(s)
-            committed = s.buffer.n_committed
-        s.hub.publish(frame)
-        s.hub.persisted(committed)
+    def _record(self, s: LiveSession, batch: list[tuple[Any, dict[str, Any]]]) -> None:
+        """For each (episode, summary after it): pack its frame, keep it, commit when due,
+        then publish it."""
+        for record, summary in batch:
+            episode = record.to_dict()
+            frame = PackedFrame(record.to_frame())
+            with s.lock:
+                if s.closed:
+                    s.run.stop()
+                    return
+                s.state.updated_at = self._clock.time()
+                if s.buffer.add(episode, frame.blob, summary):
+                    self._flush(s)
+                committed = s.buffer.n_committed
+            s.hub.publish(frame)
+            s.hub.persisted(committed)
 
     def _flush_pending(self, s: LiveSession) -> None:
         """The episodes are over (the status changes next): commit what is buffered."""
