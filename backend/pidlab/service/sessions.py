@@ -59,13 +59,14 @@ REASON_UNSTORABLE = "the session's results held a number that is not finite; its
 #: Ended sessions whose encoded document is kept (a 52-episode catamaran one: 55 kB).
 ENDED_DOCUMENTS = 64
 
-#: A worker hands its episodes to the writer thread at most this often (the first one at
-#: once, every one held at the end of the episodes). Woken for every episode, the writer
-#: and the worker took turns at the interpreter lock and the CPU 52 times in a 30 ms
-#: catamaran session; in batches, in-process sessions timed alternately with and without
-#: took 27 against 34 ms, and 35 against 40 ms, in two runs (through a server, where the
-#: event loop takes its own turns, 3–8 % less). An episode that takes longer than this is
-#: handed over at once; a short one waits for at most the next episode.
+#: A worker hands its episodes to the writer thread at most this often: the first at once,
+#: later ones in batches, and those still held when the episodes end together with the end.
+#: Woken for every episode, the writer and the worker took turns at the interpreter lock
+#: and the CPU 52 times in a 30 ms catamaran session. In batches, in-process sessions
+#: timed alternately with and without took 27 against 34 ms, and 35 against 40 ms, in two
+#: runs (through a server, where the event loop takes its own turns, 3–8 % less). An
+#: episode that takes longer than this is handed over at once; a short one waits for at
+#: most the next episode.
 WRITER_BATCH_SECONDS = 0.005
 
 
