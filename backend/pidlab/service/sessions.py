@@ -56,8 +56,10 @@ REASON_STOPPED_QUEUED = "stopped by the user before it started"
 REASON_DELETED = "the session was deleted"
 REASON_UNSTORABLE = "the session's results held a number that is not finite; its episodes are kept"
 
-#: Ended sessions whose encoded document is kept (a 52-episode catamaran one: 55 kB).
-ENDED_DOCUMENTS = 64
+#: Bytes of ended sessions' encoded documents kept in memory (a 52-episode catamaran
+#: one: 55 kB). A document over an eighth of this is not kept: anyone may read any
+#: session, and large ones must not crowd out the rest or grow the server.
+ENDED_DOCUMENT_BYTES = 16 * 2**20
 
 #: A worker hands its episodes to the writer thread at most this often: the first at once,
 #: later ones in batches, and those still held when the episodes end together with the end.
@@ -220,6 +222,7 @@ class SessionManager:
         self._queue_watchers: set[Watcher] = set()
         # id → (updated_at, encoded document) of ended sessions, least recently read first
         self._ended: OrderedDict[str, tuple[float, bytes]] = OrderedDict()
+        self._ended_bytes = 0
         self.recovered = store.sessions.recover_interrupted(
             now=clock.time(), running_reason=REASON_DIED_RUNNING,
             queued_reason=REASON_DIED_QUEUED,
@@ -312,12 +315,20 @@ class SessionManager:
         if row is None or row.updated_at != head.updated_at:
             return None  # deleted or written meanwhile: the caller reads it afresh
         body = dumps(stored_view(row, self.store).document)
-        with self._lock:
-            self._ended[session_id] = (head.updated_at, body)
-            self._ended.move_to_end(session_id)
-            while len(self._ended) > ENDED_DOCUMENTS:
-                self._ended.popitem(last=False)
+        if len(body) <= ENDED_DOCUMENT_BYTES // 8:
+            with self._lock:
+                self._forget_ended(session_id)
+                self._ended[session_id] = (head.updated_at, body)
+                self._ended_bytes += len(body)
+                while self._ended_bytes > ENDED_DOCUMENT_BYTES:
+                    self._forget_ended(next(iter(self._ended)))
         return head, body
+
+    def _forget_ended(self, session_id: str) -> None:
+        """Drop a kept ended document (caller holds the lock)."""
+        kept = self._ended.pop(session_id, None)
+        if kept is not None:
+            self._ended_bytes -= len(kept[1])
 
     def overlay(self, session_id: str) -> tuple[str, int, float | None, float] | None:
         """Live (status, n_episodes, best_cost, updated_at) for a listing, if active."""
@@ -429,7 +440,7 @@ class SessionManager:
             s = self._live.pop(session_id, None)
             if s is not None and self._scheduler.discard(session_id):
                 self._queue_changed()
-            self._ended.pop(session_id, None)
+            self._forget_ended(session_id)
         if s is not None:
             with s.lock:
                 s.closed = True
