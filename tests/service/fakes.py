@@ -55,6 +55,7 @@ class FakeRun:
     request: dict[str, Any] = field(default_factory=dict)
     started: threading.Event = field(default_factory=threading.Event)
     produced: int = 0
+    waiting: int = 0
     _gate: threading.Semaphore = field(default_factory=lambda: threading.Semaphore(0))
     _stop: threading.Event = field(default_factory=threading.Event)
     _status: str = "running"
@@ -74,6 +75,7 @@ class FakeRun:
     def __iter__(self) -> Iterator[FakeRecord]:
         self.started.set()
         for index in range(1, self.episodes + 1):
+            self.waiting = index  # asked for this episode: the ones before it are consumed
             while self.gated and not self._gate.acquire(timeout=0.01):
                 if self._stop.is_set():
                     break

@@ -11,6 +11,7 @@ from typing import Any
 import pytest
 
 from pidlab.core.errors import ParameterError
+from pidlab.service import sessions as sessions_module
 from pidlab.service.buffer import FLUSH_SECONDS
 from pidlab.service.limits import LimitExceeded
 from pidlab.service.sessions import REASON_STOPPED_QUEUED, WRITER_BATCH_SECONDS, SessionManager
@@ -90,7 +91,8 @@ def test_episodes_reach_the_writer_in_batches_on_the_injected_clock(store: Store
     run.step(2)
     wait_for(lambda: run.produced == 3)
     run.step()  # the fourth runs; the clock has not moved: episodes 2 to 4 are held
-    wait_for(lambda: run.produced == 4)
+    wait_for(lambda: run.waiting == 5)  # the worker has taken the fourth and asks for more
+    m._writer.submit(lambda: None).result()  # and the writer has done all it was handed
     assert s.hub.n_frames == 1
     assert m.view(s.id).n_episodes == 1  # type: ignore[union-attr]  # readers see the same
     clock.advance(WRITER_BATCH_SECONDS)
@@ -108,6 +110,32 @@ def test_episodes_reach_the_writer_in_batches_on_the_injected_clock(store: Store
     assert store.sessions.frames(s.id) == [
         f'{{"type":"episode","index":{i},"cost":{100.0 / i},"gains":{{"Kp":[[{float(i)}]]}},'
         '"t":[0.0],"y":[[0.0]],"u":[[0.0]]}' for i in range(1, 8)]
+    m.shutdown()
+
+
+def test_ended_documents_are_kept_within_a_byte_budget(store: Store, clock: FakeClock,
+                                                        monkeypatch: pytest.MonkeyPatch) -> None:
+    m = manager(store, clock)
+    ids = []
+    for _ in range(9):
+        s = m.submit(FakeRun(episodes=2), owner="alice")
+        assert s.ended.wait(30)
+        ids.append(s.id)
+    size = len(m.ended_document(ids[0])[1])  # type: ignore[index]  # all nine the same size
+    m._forget_ended(ids[0])
+    monkeypatch.setattr(sessions_module, "ENDED_DOCUMENT_BYTES", 8 * size)  # room for eight
+    for sid in ids:  # each read keeps its document; the ninth pushes out the first
+        assert m.ended_document(sid) is not None
+    assert list(m._ended) == ids[1:] and m._ended_bytes == 8 * size
+    kept = m._ended[ids[1]][1]
+    assert m.ended_document(ids[1])[1] is kept  # type: ignore[index]  # served from memory
+    assert m.ended_document(ids[0]) is not None  # read again: the least recently read goes
+    assert list(m._ended) == [*ids[3:], ids[1], ids[0]] and m._ended_bytes == 8 * size
+    monkeypatch.setattr(sessions_module, "ENDED_DOCUMENT_BYTES", 4 * size)  # an eighth < size
+    m._forget_ended(ids[0])
+    assert m.ended_document(ids[0]) is not None  # still answered, but not kept
+    assert ids[0] not in m._ended
+    assert m.delete(ids[1]) and ids[1] not in m._ended and m._ended_bytes == 6 * size
     m.shutdown()
 
 
