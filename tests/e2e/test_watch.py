@@ -94,10 +94,14 @@ def test_diverging_episode_is_drawn_and_marked(lab: tuple[Page, Recorder]) -> No
     page.wait_for_function(
         "(name) => (document.querySelector('[data-plot=cost]').data || []).some(t => t.name === name)",
         arg=f"diverged (episode {div['index']})")
+    name = f"episode {div['index']} (diverged)"
+    page.wait_for_function(  # the outputs plot draws in a task of its own
+        "(name) => (document.querySelector('[data-plot=outputs]').data || [])"
+        ".some(t => t.name === name)", arg=name)
     outputs = page.evaluate(
         "() => document.querySelector('[data-plot=outputs]').data"
         ".map(t => [t.name, t.x.length, t.x[t.x.length - 1]])")
-    drawn = [o for o in outputs if o[0] == f"episode {div['index']} (diverged)"]
+    drawn = [o for o in outputs if o[0] == name]
     assert drawn and drawn[0][1] == len(div["t"]) and drawn[0][2] == div["t"][-1]
     expect(page.locator('[data-summary="cost"]')).to_contain_text("diverged")
     assert rec.page_errors == []
