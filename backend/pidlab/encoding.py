@@ -16,6 +16,14 @@ class NonFiniteError(ValueError):
 
 
 def _check(obj: Any, path: str) -> None:
+    """Raise :class:`NonFiniteError` naming a non-finite number in ``obj``, whose JSON
+    holds a ``null`` (from a None, the word in a string, or a number orjson wrote so).
+
+    Only the containers whose own JSON holds a ``null`` are walked: orjson encodes a
+    subtree some fifty times faster than Python walks it, so a session document with a
+    few nulls among its 52 episodes is checked in a few encodings of its parts instead of
+    a walk of every number (0.8 ms of a 15 kB live document's 0.8 ms encoding).
+    """
     if isinstance(obj, float):
         if not math.isfinite(obj):
             raise NonFiniteError(f"non-finite number at {path or 'top level'}")
@@ -24,15 +32,13 @@ def _check(obj: Any, path: str) -> None:
             raise NonFiniteError(f"non-finite number in array at {path or 'top level'}")
     elif isinstance(obj, dict):
         for key, value in obj.items():
-            _check(value, f"{path}.{key}")
+            _check_child(value, f"{path}.{key}")
     elif isinstance(obj, (list, tuple)):
-        if obj and isinstance(obj[0], (list, tuple)) and _numeric_ok(obj, path):
-            return  # a matrix or a trajectory of numbers, all finite
         try:  # fast path: a flat list of numbers
             flat_ok = all(map(math.isfinite, obj))
-        except TypeError:  # nested lists, strings, dicts: walk them
+        except TypeError:  # None, text, containers: look at each
             for i, value in enumerate(obj):
-                _check(value, f"{path}[{i}]")
+                _check_child(value, f"{path}[{i}]")
         else:
             if not flat_ok:
                 raise NonFiniteError(f"non-finite number in list at {path or 'top level'}")
@@ -40,31 +46,17 @@ def _check(obj: Any, path: str) -> None:
         raise NonFiniteError(f"non-finite number at {path or 'top level'}")
 
 
-def _numeric_ok(obj: list[Any] | tuple[Any, ...], path: str) -> bool:
-    """Check a list of flat lists of numbers (a matrix, a trajectory) a row at a time.
-
-    ``True`` when every item of ``obj`` is a list of numbers, all finite; ``False`` when
-    some item is anything else (the caller walks it). Walking a 300 × 2 list element by
-    element costs ten times orjson's own encoding of it.
-    """
-    if len(obj) > 16:  # long (a trajectory): numpy converts it faster than rows are walked
+def _check_child(value: Any, path: str) -> None:
+    if value is None or isinstance(value, (str, int)):
+        return  # (bool is an int)
+    if isinstance(value, (dict, list, tuple)):
         try:
-            arr = np.asarray(obj)
-        except (ValueError, TypeError):  # ragged
-            return False
-        if arr.dtype.kind not in "fiub" or arr.ndim != 2:  # None, text, objects, deeper
-            return False
-        ok = bool(np.isfinite(arr).all())
-    else:
-        if not all(isinstance(row, (list, tuple)) for row in obj):
-            return False
-        try:
-            ok = all(all(map(math.isfinite, row)) for row in obj)
-        except TypeError:  # deeper lists, None, strings
-            return False
-    if not ok:
-        raise NonFiniteError(f"non-finite number in list at {path or 'top level'}")
-    return True
+            hides = b"null" in orjson.dumps(value, default=_default, option=_OPTIONS)
+        except TypeError:  # something unserialisable inside: walk it to find what
+            hides = True
+        if not hides:
+            return
+    _check(value, path)
 
 
 def _default(obj: Any) -> Any:

@@ -97,3 +97,23 @@ def test_indent_is_still_the_same_json():
 def test_loads_refuses_non_finite_literals(text):
     with pytest.raises(ValueError):
         loads(text)
+
+
+def test_a_non_finite_number_beside_nulls_is_found_and_named():
+    """Only the parts whose JSON holds a null are walked; the NaN is still found there."""
+    trajectory = {"t": list(np.linspace(0, 1, 400)), "y": [[0.5, 0.25]] * 400}
+    doc = {"reason": None, "episodes": [{"index": i, "cost": 1.0} for i in range(52)],
+           "comparison": {"pid": {"trajectory": trajectory, "settling_time": [None, math.nan]},
+                          "baseline": {"trajectory": trajectory, "settling_time": [None, 1.0]}}}
+    with pytest.raises(NonFiniteError, match=r"^non-finite number at \.comparison\.pid"
+                                             r"\.settling_time\[1\]$"):
+        dumps(doc)
+    doc["comparison"]["pid"]["settling_time"] = [None, "null", 2.0]
+    assert loads(dumps(doc)) == json.loads(json.dumps(doc))
+
+
+def test_an_unserialisable_value_is_a_type_error_unless_a_non_finite_number_is_there_too():
+    with pytest.raises(TypeError):
+        dumps({"a": [None, object()], "b": 1.0})
+    with pytest.raises(NonFiniteError):
+        dumps({"a": [None, object()], "b": [math.inf]})
