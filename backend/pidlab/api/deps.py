@@ -43,27 +43,29 @@ class CoreRunner:
                                               limiter=self.read_limiter)
 
 
-def _core(conn: HTTPConnection) -> CoreRunner:
+# Coroutines, not functions: FastAPI runs a plain function dependency in a worker thread,
+# so a route taking four of them paid four thread hops to read four attributes.
+async def _core(conn: HTTPConnection) -> CoreRunner:
     core: CoreRunner = conn.app.state.core
     return core
 
 
-def _store(conn: HTTPConnection) -> Store:
+async def _store(conn: HTTPConnection) -> Store:
     store: Store = conn.app.state.store
     return store
 
 
-def _manager(conn: HTTPConnection) -> SessionManager:
+async def _manager(conn: HTTPConnection) -> SessionManager:
     manager: SessionManager = conn.app.state.manager
     return manager
 
 
-def _credentials(conn: HTTPConnection) -> Credentials:
+async def _credentials(conn: HTTPConnection) -> Credentials:
     credentials: Credentials = conn.app.state.credentials
     return credentials
 
 
-def _identity(conn: HTTPConnection) -> Identity:
+async def _identity(conn: HTTPConnection) -> Identity:
     identity: Identity = conn.scope[IDENTITY_SCOPE_KEY]
     return identity
 
