@@ -37,6 +37,24 @@ def test_a_packed_frame_reads_back_as_the_json_of_its_values(episode_frames) -> 
     assert "sample_gains" in episode_frames[0]  # the nested arrays were covered too
 
 
+def test_the_live_text_is_the_stored_text_without_the_per_sample_gains(episode_frames) -> None:
+    """What the live stream sends: ``episode_text`` of the stored frame, byte for byte,
+    made without formatting the gains (nor the stored text) when the frame carries them."""
+    from pidlab.service.pacing import episode_text
+
+    plain = {k: v for k, v in episode_frames[-1].items() if k != "sample_gains"}
+    for values in [*episode_frames, plain]:
+        live_first = PackedFrame(values)
+        live = live_first.live
+        assert live == episode_text(dumps(values).decode())
+        assert "sample_gains" not in loads(live)
+        if "sample_gains" in values:
+            assert live_first._text is None  # the stored text was not made for it
+        text_first = PackedFrame(values)
+        assert text_first.text == dumps(values).decode() and text_first.live == live
+    assert all("sample_gains" in v for v in episode_frames)
+
+
 def test_packed_is_under_half_the_text(episode_frames) -> None:
     for values in episode_frames:
         assert len(pack(values)) < 0.5 * len(dumps(values))
@@ -95,13 +113,18 @@ def test_the_store_keeps_packed_frames_as_blobs_and_reads_them_as_text(tmp_path:
 
 
 class _Counted:
-    """A frame that counts how often its text is made."""
+    """A frame that counts how often its texts are made."""
 
     def __init__(self, text: str) -> None:
         self._text, self.made = text, 0
 
     @property
     def text(self) -> str:
+        self.made += 1
+        return self._text
+
+    @property
+    def live(self) -> str:
         self.made += 1
         return self._text
 

@@ -9,20 +9,29 @@ from typing import Protocol
 
 
 class Frame(Protocol):
-    """A stream frame whose JSON text may be made only when first read
-    (:class:`pidlab.service.store.frames.PackedFrame`)."""
+    """A stream frame whose JSON texts may be made only when first read
+    (:class:`pidlab.service.store.frames.PackedFrame`): ``text`` as stored, for paced
+    readers; ``live`` as the live stream sends it (an episode frame without its per-sample
+    gains, which only the paced stream's step frames show)."""
 
     @property
     def text(self) -> str: ...
 
+    @property
+    def live(self) -> str: ...
+
 
 class _Text:
-    """A frame that is text already."""
+    """A frame that is text already (an end frame, a sweep's row), sent as it is."""
 
     __slots__ = ("text",)
 
     def __init__(self, text: str) -> None:
         self.text = text
+
+    @property
+    def live(self) -> str:
+        return self.text
 
 
 class SubscriberDropped(Exception):
@@ -72,7 +81,7 @@ class Subscriber:
             if self.dropped:
                 raise SubscriberDropped
             if self._frames:
-                return self._frames.popleft().text, False
+                return self._frames.popleft().live, False
             if self._end is not None:
                 return self._end, True
             self._wakeup.clear()
@@ -130,7 +139,7 @@ class Hub:
         n_stored : int
             How many first frames to read from the store.
         backlog : list of str
-            The frames after those, still in memory.
+            The frames after those, still in memory (their ``live`` texts).
         subscriber : Subscriber
             Gets every later frame, then the end frame.
         """
@@ -141,7 +150,8 @@ class Hub:
                 sub._finish(self._end)
             else:
                 self._subscribers.add(sub)
-        return n_stored, [frame.text for frame in backlog], sub
+        # made outside the lock: a late subscriber's backlog must not hold up ``publish``
+        return n_stored, [frame.live for frame in backlog], sub
 
     def watch(self) -> Watcher:
         """Register a :class:`Watcher` on the running loop (forget it with ``unsubscribe``)."""
@@ -180,8 +190,8 @@ class Hub:
     def publish(self, frame: Frame | str) -> None:
         """Hand one frame to every subscriber (thread-safe, never blocks on a reader).
 
-        A frame that has live subscribers gets its text made here, on the publishing
-        thread, rather than on their event loop; one nobody reads yet stays unmade.
+        A frame that has live subscribers gets its ``live`` text made here, on the
+        publishing thread, rather than on their event loop; one nobody reads yet stays unmade.
         """
         item: Frame = _Text(frame) if isinstance(frame, str) else frame
         with self._lock:
@@ -189,7 +199,7 @@ class Hub:
                 return
             read = any(isinstance(sub, Subscriber) for sub in self._subscribers)
         if read:
-            item.text  # noqa: B018  (made now, once, for every subscriber)
+            item.live  # noqa: B018  (made now, once, for every subscriber)
         with self._lock:
             if self._end is not None:
                 return

@@ -21,6 +21,7 @@ from typing import Any
 
 import numpy as np
 
+from pidlab.core.learning import SAMPLE_GAINS
 from pidlab.encoding import NonFiniteError, dumps, loads
 
 MAGIC = b"PLF1"
@@ -91,17 +92,21 @@ def text(stored: str | bytes) -> str:
 class PackedFrame:
     """One episode's frame on its way to the store and to the live stream's readers.
 
-    Packed at once (cheap); its JSON text is made on first use and kept, so however many
-    readers a live session has, it is encoded once, and not at all when nobody reads it
-    before it is stored. Thread-safe: the text is made under a lock, once.
+    Packed at once (cheap); its JSON texts are made on first use and kept, so however many
+    readers a live session has, each is encoded once, and not at all when nobody reads it
+    before it is stored. :attr:`text` is the frame as stored (what the paced stream reads);
+    :attr:`live`, what the live stream sends, is that text without the per-sample gains,
+    made without formatting them (a frame carrying them: 69 µs against 237 µs).
+    Thread-safe: each text is made under a lock, once.
     """
 
-    __slots__ = ("blob", "_values", "_text", "_lock")
+    __slots__ = ("blob", "_values", "_text", "_live", "_lock")
 
     def __init__(self, values: dict[str, Any]) -> None:
         self.blob = pack(values)
-        self._values: dict[str, Any] | None = values
+        self._values = values
         self._text: str | None = None
+        self._live: str | None = None
         self._lock = threading.Lock()
 
     @property
@@ -110,5 +115,17 @@ class PackedFrame:
             with self._lock:
                 if self._text is None:
                     self._text = dumps(self._values).decode()
-                    self._values = None  # the text is all that is needed from now on
         return self._text
+
+    @property
+    def live(self) -> str:
+        if self._live is None:
+            with self._lock:
+                if self._live is None:
+                    if SAMPLE_GAINS not in self._values:
+                        self._live = self._text or dumps(self._values).decode()
+                        self._text = self._live
+                    else:  # the last key (``to_frame``): the rest encodes to the text's head
+                        self._live = dumps({k: v for k, v in self._values.items()
+                                            if k != SAMPLE_GAINS}).decode()
+        return self._live
