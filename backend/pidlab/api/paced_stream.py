@@ -24,6 +24,7 @@ import orjson
 from fastapi import WebSocket
 from starlette.concurrency import run_in_threadpool
 
+from pidlab.api.sending import send_within
 from pidlab.core.errors import ParameterError
 from pidlab.core.learning import FRAME_POINTS
 from pidlab.encoding import dumps, loads
@@ -104,10 +105,8 @@ async def read_controls(websocket: WebSocket, control: Control) -> None:
 async def _send(websocket: WebSocket, text: str, timeout: float, gone: asyncio.Task[None]) -> None:
     if gone.done():
         raise ClientGone
-    try:
-        await asyncio.wait_for(websocket.send_text(text), timeout)
-    except asyncio.TimeoutError:
-        raise TooSlow from None
+    if not await send_within(websocket, text, timeout):
+        raise TooSlow
     await asyncio.sleep(0)
 
 

@@ -17,6 +17,7 @@ from starlette.websockets import WebSocketDisconnect
 
 from pidlab.api import paced_stream
 from pidlab.api.middleware import IDENTITY_SCOPE_KEY
+from pidlab.api.sending import send_within
 from pidlab.core.errors import ParameterError
 from pidlab.service.hub import Hub, StreamLimit, Subscriber, SubscriberDropped
 from pidlab.service.identity import Identity
@@ -76,10 +77,8 @@ async def _send(websocket: WebSocket, text: str, timeout: float) -> None:
     A send into a socket with room returns without yielding; writing a backlog
     of frames back to back would hold everyone else up, hence the ``sleep(0)``.
     """
-    try:
-        await asyncio.wait_for(websocket.send_text(text), timeout)
-    except asyncio.TimeoutError:
-        raise _TooSlow from None
+    if not await send_within(websocket, text, timeout):
+        raise _TooSlow
     await asyncio.sleep(0)
 
 
