@@ -88,3 +88,26 @@ def test_stream_limit_per_identity() -> None:
     for _ in range(3):
         limit.close("bob")  # closing more than opened never goes negative
     assert limit.count("bob") == 0 and limit.open("bob")
+
+
+def test_ready_hands_over_what_is_waiting_without_waiting() -> None:
+    """The live stream takes a waiting frame without a task: ``ready`` is ``next`` that
+    does not wait (None when nothing waits)."""
+    async def main() -> None:
+        hub = Hub()
+        *_, sub = hub.subscribe(limit=10)
+        *_, small = hub.subscribe(limit=1)
+        assert sub.ready() is None
+        hub.publish("f0")
+        hub.publish("f1")
+        await asyncio.sleep(0)  # the offers run on this loop
+        assert sub.ready() == ("f0", False)
+        assert await sub.next() == ("f1", False)
+        assert sub.ready() is None
+        hub.close("end")
+        await asyncio.sleep(0)
+        assert sub.ready() == ("end", True) and sub.ready() == ("end", True)
+        with pytest.raises(SubscriberDropped):  # two frames for a queue of one
+            small.ready()
+
+    run_loop(main)

@@ -69,6 +69,22 @@ class Subscriber:
         self._end = end_text
         self._wakeup.set()
 
+    def ready(self) -> tuple[str, bool] | None:
+        """What :meth:`next` would return now, or ``None`` if it would have to wait.
+
+        Raises
+        ------
+        SubscriberDropped
+            When the queue overflowed.
+        """
+        if self.dropped:
+            raise SubscriberDropped
+        if self._frames:
+            return self._frames.popleft().live, False
+        if self._end is not None:
+            return self._end, True
+        return None
+
     async def next(self) -> tuple[str, bool]:
         """The next frame's text and whether it is the final ``end`` frame.
 
@@ -77,15 +93,10 @@ class Subscriber:
         SubscriberDropped
             When the queue overflowed.
         """
-        while True:
-            if self.dropped:
-                raise SubscriberDropped
-            if self._frames:
-                return self._frames.popleft().live, False
-            if self._end is not None:
-                return self._end, True
+        while (got := self.ready()) is None:
             self._wakeup.clear()
             await self._wakeup.wait()
+        return got
 
 
 class Watcher:

@@ -97,6 +97,12 @@ async def _replay(websocket: WebSocket, manager: SessionManager, session_id: str
 
 
 async def _next(sub: Subscriber, gone: asyncio.Task[None]) -> tuple[str, bool]:
+    """The subscriber's next frame, or :class:`_ClientGone` once the client has left."""
+    if gone.done():
+        raise _ClientGone
+    ready = sub.ready()  # a frame waiting already: no task to wait for it
+    if ready is not None:
+        return ready
     getter = asyncio.ensure_future(sub.next())
     done, _ = await asyncio.wait({getter, gone}, return_when=asyncio.FIRST_COMPLETED)
     if getter in done:
