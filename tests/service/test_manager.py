@@ -120,9 +120,12 @@ def test_ended_documents_are_kept_within_a_byte_budget(store: Store, clock: Fake
     for _ in range(9):
         s = m.submit(FakeRun(episodes=2), owner="alice")
         assert s.ended.wait(30)
+        wait_for(lambda: s.id in m._ended)  # kept as it ended (see the next test)
         ids.append(s.id)
     size = len(m.ended_document(ids[0])[1])  # type: ignore[index]  # all nine the same size
-    m._forget_ended(ids[0])
+    for sid in ids:
+        m._forget_ended(sid)
+    assert m._ended_bytes == 0
     monkeypatch.setattr(sessions_module, "ENDED_DOCUMENT_BYTES", 8 * size)  # room for eight
     for sid in ids:  # each read keeps its document; the ninth pushes out the first
         assert m.ended_document(sid) is not None
@@ -136,6 +139,21 @@ def test_ended_documents_are_kept_within_a_byte_budget(store: Store, clock: Fake
     assert m.ended_document(ids[0]) is not None  # still answered, but not kept
     assert ids[0] not in m._ended
     assert m.delete(ids[1]) and ids[1] not in m._ended and m._ended_bytes == 6 * size
+    m.shutdown()
+
+
+def test_a_sessions_document_is_kept_as_it_ends(store: Store, clock: FakeClock) -> None:
+    """Encoded by its worker once it has ended, so the first reader (its owner's page,
+    a polling client) is answered from memory, with the bytes the store's copy gives."""
+    m = manager(store, clock)
+    s = m.submit(FakeRun(episodes=3), owner="alice")
+    assert s.ended.wait(30)
+    wait_for(lambda: s.id in m._ended)
+    kept = m._ended[s.id][1]
+    m._forget_ended(s.id)
+    fresh = m.ended_document(s.id)
+    assert fresh is not None and fresh[1] == kept and fresh[1] is not kept
+    assert b'"status":"max_episodes"' in kept and kept.count(b'"index":') == 3
     m.shutdown()
 
 

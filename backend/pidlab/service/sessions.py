@@ -469,6 +469,12 @@ class SessionManager:
                 self._mean_seconds = 0.8 * self._mean_seconds + 0.2 * elapsed
                 self._scheduler.done(s.id)
                 self._dispatch()
+        # its owner's page (or a polling client) reads the finished document next: encode it
+        # now, while this thread is free, rather than on that first read
+        try:
+            self.ended_document(s.id)
+        except Exception:  # deliberate: the document is read from the store all the same
+            log.exception("session %s: its document was not kept", s.id[:8])
 
     def _run(self, s: LiveSession) -> None:
         with s.lock:
