@@ -120,7 +120,7 @@ def test_ended_documents_are_kept_within_a_byte_budget(store: Store, clock: Fake
     for _ in range(9):
         s = m.submit(FakeRun(episodes=2), owner="alice")
         assert s.ended.wait(30)
-        wait_for(lambda: s.id in m._ended)  # kept as it ended (see the next test)
+        wait_for(lambda sid=s.id: sid in m._ended)  # kept as it ended (see the next test)
         ids.append(s.id)
     size = len(m.ended_document(ids[0])[1])  # type: ignore[index]  # all nine the same size
     for sid in ids:
