@@ -214,3 +214,36 @@ def test_database_uses_wal(store: Store) -> None:
     assert conn.execute("PRAGMA journal_mode").fetchone()[0] == "wal"
     assert conn.execute("PRAGMA auto_vacuum").fetchone()[0] == 2  # incremental
     conn.close()
+
+
+def test_the_best_trajectory_is_stored_packed_and_read_as_its_json(store: Store) -> None:
+    """A real full-resolution run comes back as the lists its JSON would give, exactly;
+    one stored as text by an earlier version reads as it is; NaN is refused."""
+    import json
+
+    from pidlab.core import jobs
+    from pidlab.encoding import NonFiniteError, dumps
+
+    run = jobs.prepare_session({"plant": "catamaran", "max_episodes": 2})
+    for _ in run:
+        pass
+    run.outcome()
+    trajectory = run.best_trajectory()
+    assert trajectory is not None and trajectory["y"].dtype.kind == "f"
+    sid = _make(store)
+    store.sessions.save(sid, updated_at=2.0, best_trajectory=trajectory)
+    assert store.sessions.best_trajectory(sid) == json.loads(dumps(trajectory))
+    conn = sqlite3.connect(store.path)
+    try:
+        kind, size = conn.execute("SELECT typeof(best_trajectory), length(best_trajectory) "
+                                  "FROM sessions WHERE id = ?", (sid,)).fetchone()
+        assert kind == "blob" and size < 0.6 * len(dumps(trajectory))
+        conn.execute("UPDATE sessions SET best_trajectory = ? WHERE id = ?",
+                     ('{"t":[0.0,0.5],"y":[[1.0],[2.0]]}', sid))
+        conn.commit()
+    finally:
+        conn.close()
+    assert store.sessions.best_trajectory(sid) == {"t": [0.0, 0.5], "y": [[1.0], [2.0]]}
+    with pytest.raises(NonFiniteError):
+        store.sessions.save(sid, updated_at=3.0,
+                            best_trajectory={**trajectory, "y": trajectory["y"] * float("nan")})

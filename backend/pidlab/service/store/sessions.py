@@ -46,6 +46,13 @@ def _text(obj: Any) -> str:
     return dumps(obj).decode()
 
 
+def _plain(value: Any) -> Any:
+    """Unpacked values as JSON would read them back: arrays as (nested) lists."""
+    if isinstance(value, dict):
+        return {k: _plain(v) for k, v in value.items()}
+    return value.tolist() if hasattr(value, "tolist") else value
+
+
 class _Unset:
     pass
 
@@ -189,7 +196,9 @@ class SessionRepository:
             args += [best[0], best[1]]
         if best_trajectory is not UNSET:
             sets.append("best_trajectory = ?")
-            args.append(None if best_trajectory is None else _text(best_trajectory))
+            # packed like a frame: a catamaran session's full-resolution run is 60 kB in
+            # 20 µs, against 137 kB of JSON in 0.4 ms on the way to the session's end
+            args.append(None if best_trajectory is None else stored_frames.pack(best_trajectory))
         rows = [(session_id, e.index, e.cost, _text(e.gains), e.frame) for e in episodes]
         with self._db.write() as conn:
             if rows:
@@ -244,7 +253,10 @@ class SessionRepository:
             ).fetchone()
         if row is None or row["best_trajectory"] is None:
             return None
-        return loads(row["best_trajectory"])
+        stored = row["best_trajectory"]
+        if isinstance(stored, str):  # stored as JSON text by earlier versions
+            return loads(stored)
+        return _plain(stored_frames.unpack(stored))
 
     def episodes(self, session_id: str) -> list[dict[str, Any]]:
         """The stored episodes as ``{"index", "cost", "gains"}``, in order."""
