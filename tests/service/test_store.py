@@ -247,3 +247,34 @@ def test_the_best_trajectory_is_stored_packed_and_read_as_its_json(store: Store)
     with pytest.raises(NonFiniteError):
         store.sessions.save(sid, updated_at=3.0,
                             best_trajectory={**trajectory, "y": trajectory["y"] * float("nan")})
+
+
+def test_closing_leaves_a_borrowed_reader_open_until_it_is_given_back(tmp_path: Path) -> None:
+    """A worker may still be reading when the server closes the store: its query finishes
+    (closing the connection under it crashed the interpreter), then the connection is
+    closed, and nothing more is lent."""
+    s = Store(tmp_path / "db.sqlite3")
+    sid = _make(s)
+    borrowed, closed, done = threading.Event(), threading.Event(), []
+
+    def reader() -> None:
+        with s.db.read() as conn:
+            borrowed.set()
+            closed.wait(30)
+            done.append(conn.execute("SELECT id FROM sessions").fetchone()[0])
+        done.append(conn)
+
+    t = threading.Thread(target=reader)
+    t.start()
+    assert borrowed.wait(30)
+    with s.db.read():
+        pass  # an idle reader in the pool, closed by close()
+    s.close()
+    closed.set()
+    t.join(30)
+    assert done[0] == sid
+    with pytest.raises(sqlite3.ProgrammingError):  # closed once given back
+        done[1].execute("SELECT 1")
+    with pytest.raises(RuntimeError, match="closed"), s.db.read():
+        pass
+    assert s.db._all_readers == []

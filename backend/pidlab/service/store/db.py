@@ -72,20 +72,28 @@ class Database:
 
     @contextmanager
     def read(self) -> Iterator[sqlite3.Connection]:
-        """A read-only connection borrowed from the pool."""
+        """A read-only connection borrowed from the pool.
+
+        A connection borrowed when the store closes stays open until it is given back:
+        closing it under a query running in another thread crashed the interpreter.
+        """
         try:
             conn = self._readers.get_nowait()
         except queue.Empty:
-            conn = self._connect(read_only=True)
             with self._readers_lock:
+                if self._closed:
+                    raise RuntimeError("the store is closed") from None
+                conn = self._connect(read_only=True)
                 self._all_readers.append(conn)
         try:
             yield conn
         finally:
-            if self._closed:
-                conn.close()
-            else:
-                self._readers.put(conn)
+            with self._readers_lock:
+                if self._closed:
+                    conn.close()
+                    self._all_readers.remove(conn)
+                else:
+                    self._readers.put(conn)
 
     def reclaim(self, max_pages: int = 0) -> int:
         """Give free pages back to the file system (``incremental_vacuum``); 0 = all.
@@ -104,16 +112,22 @@ class Database:
             return free
 
     def close(self) -> None:
-        """Close every connection (idempotent)."""
+        """Close the writer and every idle reader (idempotent); a reader borrowed now is
+        closed when it is given back, and no new one is lent."""
         with self._lock:
             if self._closed:
                 return
-            self._closed = True
+            with self._readers_lock:
+                self._closed = True
             self._writer.close()
         with self._readers_lock:
-            for conn in self._all_readers:
+            while True:
+                try:
+                    conn = self._readers.get_nowait()
+                except queue.Empty:
+                    break
                 conn.close()
-            self._all_readers.clear()
+                self._all_readers.remove(conn)
 
     def integrity_check(self) -> str:
         """``PRAGMA integrity_check``: ``"ok"`` for a sound database."""
