@@ -471,10 +471,11 @@ class SessionManager:
                 self._dispatch()
         # its owner's page (or a polling client) reads the finished document next: encode it
         # now, while this thread is free, rather than on that first read
-        try:
-            self.ended_document(s.id)
-        except Exception:  # deliberate: the document is read from the store all the same
-            log.exception("session %s: its document was not kept", s.id[:8])
+        if not self._closing:
+            try:
+                self.ended_document(s.id)
+            except Exception:  # deliberate: a read makes the same call, and reports its error
+                log.debug("session %s: its document was not kept", s.id[:8], exc_info=True)
 
     def _run(self, s: LiveSession) -> None:
         with s.lock:
