@@ -203,6 +203,12 @@ class SessionRun:
         self._baseline: Trajectory | None = None
         self._baseline_lock = threading.Lock()
         self._fixed_best: Trajectory | None = None
+        # the summary's parts that never change, made once: the server asks for a summary
+        # after every episode, and the gradient's alone took 9 of its 12 µs
+        self._fixed_parts = {"jacobian": self.jacobian.tolist(), "probe": self.probe,
+                             "gradient": self.gradient.to_dict(), "plant": self.request["plant"],
+                             "request": self.request,
+                             "conventions": verdicts.conventions_document(self.conventions)}
 
     # -- running -------------------------------------------------------------------
     def __iter__(self) -> Iterator[learning.EpisodeRecord]:
@@ -271,12 +277,7 @@ class SessionRun:
                             else {**self.convergence, "measured": measured}),
             "comparison": self._outcome["comparison"] if self._outcome else None,
             "diverged_episode": self.diverged_episode(),
-            "jacobian": self.jacobian.tolist(),
-            "probe": self.probe,
-            "gradient": self.gradient.to_dict(),
-            "plant": self.request["plant"],
-            "request": self.request,
-            "conventions": verdicts.conventions_document(self.conventions),
+            **self._fixed_parts,
         }
 
     def outcome(self) -> dict[str, Any]:
