@@ -111,3 +111,34 @@ def test_ready_hands_over_what_is_waiting_without_waiting() -> None:
             small.ready()
 
     run_loop(main)
+
+
+def test_frames_published_together_arrive_in_order_with_one_wake_up_each() -> None:
+    """A batch of episodes is handed over at once: one call on each reader's loop, frames in
+    order, and a reader whose queue the batch overflows is dropped, as with single frames."""
+    async def main() -> None:
+        hub = Hub()
+        *_, sub = hub.subscribe(limit=10)
+        *_, small = hub.subscribe(limit=2)
+        loop = asyncio.get_running_loop()
+        calls = []
+        original = loop.call_soon_threadsafe
+
+        def counting(callback, *args):  # type: ignore[no-untyped-def]
+            calls.append(callback.__name__)
+            return original(callback, *args)
+
+        loop.call_soon_threadsafe = counting  # type: ignore[method-assign]
+        try:
+            hub.publish("f0", "f1", "f2")
+            hub.publish()  # nothing: no wake-up
+        finally:
+            loop.call_soon_threadsafe = original  # type: ignore[method-assign]
+        assert calls == ["_offer", "_offer"]  # one per reader, for three frames
+        assert [await sub.next() for _ in range(3)] == [("f0", False), ("f1", False),
+                                                         ("f2", False)]
+        assert hub.n_frames == 3
+        with pytest.raises(SubscriberDropped):
+            await small.next()
+
+    run_loop(main)

@@ -55,13 +55,14 @@ class Subscriber:
         self._end: str | None = None
         self.dropped = False
 
-    def _offer(self, frame: Frame) -> None:
+    def _offer(self, frames: list[Frame]) -> None:
         if self.dropped or self._end is not None:
             return
-        if len(self._frames) >= self.limit:
-            self.dropped = True
-            self._frames.clear()
-        else:
+        for frame in frames:
+            if len(self._frames) >= self.limit:
+                self.dropped = True
+                self._frames.clear()
+                break
             self._frames.append(frame)
         self._wakeup.set()
 
@@ -111,7 +112,7 @@ class Watcher:
         self.loop = loop
         self.wakeup = asyncio.Event()
 
-    def _offer(self, frame: Frame) -> None:
+    def _offer(self, frames: list[Frame]) -> None:
         self.wakeup.set()
 
     def _finish(self, end_text: str) -> None:
@@ -198,24 +199,26 @@ class Hub:
         with self._lock:
             self._subscribers.discard(sub)
 
-    def publish(self, frame: Frame | str) -> None:
-        """Hand one frame to every subscriber (thread-safe, never blocks on a reader).
+    def publish(self, *frames: Frame | str) -> None:
+        """Hand frames to every subscriber, in order (thread-safe, never blocks on a reader).
 
-        A frame that has live subscribers gets its ``live`` text made here, on the
-        publishing thread, rather than on their event loop; one nobody reads yet stays unmade.
+        Frames published together wake each subscriber's loop once. A frame that has live
+        subscribers gets its ``live`` text made here, on the publishing thread, rather than
+        on their event loop; one nobody reads yet stays unmade.
         """
-        item: Frame = _Text(frame) if isinstance(frame, str) else frame
+        items: list[Frame] = [_Text(f) if isinstance(f, str) else f for f in frames]
         with self._lock:
-            if self._end is not None:
+            if self._end is not None or not items:
                 return
             read = any(isinstance(sub, Subscriber) for sub in self._subscribers)
         if read:
-            item.live  # noqa: B018  (made now, once, for every subscriber)
+            for item in items:
+                item.live  # noqa: B018  (made now, once, for every subscriber)
         with self._lock:
             if self._end is not None:
                 return
-            self._frames.append(item)
-            self._schedule("_offer", item)
+            self._frames.extend(items)
+            self._schedule("_offer", items)
 
     def close(self, end_text: str) -> None:
         """Send the final frame to everyone; later subscribers get it straight away."""
@@ -226,7 +229,7 @@ class Hub:
             self._schedule("_finish", end_text)
             self._subscribers.clear()
 
-    def _schedule(self, method: str, text: Frame | str) -> None:
+    def _schedule(self, method: str, text: list[Frame] | str) -> None:
         dead = []
         for sub in self._subscribers:
             try:

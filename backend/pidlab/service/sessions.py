@@ -528,21 +528,27 @@ class SessionManager:
                                          status=SessionStatus.RUNNING)
 
     def _record(self, s: LiveSession, batch: list[tuple[Any, dict[str, Any]]]) -> None:
-        """For each (episode, summary after it): pack its frame, keep it, commit when due,
-        then publish it."""
-        for record, summary in batch:
-            episode = record.to_dict()
-            frame = PackedFrame(record.to_frame())
-            with s.lock:
-                if s.closed:
-                    s.run.stop()
-                    return
-                s.state.updated_at = self._clock.time()
-                if s.buffer.add(episode, frame.blob, summary):
-                    self._flush(s)
-                committed = s.buffer.n_committed
-            s.hub.publish(frame)
-            s.hub.persisted(committed)
+        """For each (episode, summary after it): pack its frame, keep it, commit when due;
+        then publish the batch's frames (one wake-up of each reader for all of them)."""
+        frames: list[PackedFrame] = []
+        committed = None
+        try:
+            for record, summary in batch:
+                episode = record.to_dict()
+                frame = PackedFrame(record.to_frame())
+                with s.lock:
+                    if s.closed:
+                        s.run.stop()
+                        return
+                    s.state.updated_at = self._clock.time()
+                    if s.buffer.add(episode, frame.blob, summary):
+                        self._flush(s)
+                    committed = s.buffer.n_committed
+                frames.append(frame)
+        finally:  # what was kept is published, even when a later episode failed
+            s.hub.publish(*frames)
+            if committed is not None:
+                s.hub.persisted(committed)
 
     def _flush_pending(self, s: LiveSession) -> None:
         """The episodes are over (the status changes next): commit what is buffered."""
