@@ -197,7 +197,7 @@ class SessionRepository:
         if best_trajectory is not UNSET:
             sets.append("best_trajectory = ?")
             # packed like a frame: a catamaran session's full-resolution run is 60 kB in
-            # 20 µs, against 137 kB of JSON in 0.4 ms on the way to the session's end
+            # 34 µs, against 137 kB of JSON in 0.45 ms on the way to the session's end
             args.append(None if best_trajectory is None else stored_frames.pack(best_trajectory))
         rows = [(session_id, e.index, e.cost, _text(e.gains), e.frame) for e in episodes]
         with self._db.write() as conn:
