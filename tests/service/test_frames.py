@@ -140,8 +140,9 @@ def test_the_hub_makes_a_frames_text_only_for_readers() -> None:
         _, texts, _ = hub.snapshot(1, limit=1)
         assert texts == ['{"n":2}'] and unread.made == 0
         hub.unsubscribe(watcher)
-        _, backlog, sub = hub.subscribe(limit=10)  # a late subscriber gets the backlog as text
-        assert backlog == ['{"n":1}', '{"n":2}'] and unread.made == 1
+        _, backlog, sub = hub.subscribe(limit=10)  # a late subscriber gets the backlog,
+        assert unread.made == 0  # whose texts are made as each is sent
+        assert [frame.live for frame in backlog] == ['{"n":1}', '{"n":2}'] and unread.made == 1
         read = _Counted('{"n":3}')
         hub.publish(read)  # made on the publishing thread for the subscriber
         assert read.made == 1

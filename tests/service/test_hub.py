@@ -35,7 +35,7 @@ def test_hub_backlog_then_live_frames_in_order() -> None:
         hub = Hub()
         hub.publish("f0")
         n_stored, backlog, early = hub.subscribe(limit=100)
-        assert (n_stored, backlog) == (0, ["f0"])
+        assert (n_stored, [f.live for f in backlog]) == (0, ["f0"])
 
         def worker() -> None:
             for i in range(1, 50):
@@ -49,7 +49,7 @@ def test_hub_backlog_then_live_frames_in_order() -> None:
         assert got == [f"f{i}" for i in range(1, 50)] + ["end"]
         hub.persisted(30)  # the store has the first 30: the hub lets them go
         n_stored, late_backlog, late = hub.subscribe(limit=1)  # after the end: backlog + end
-        assert n_stored == 30 and late_backlog == [f"f{i}" for i in range(30, 50)]
+        assert n_stored == 30 and [f.live for f in late_backlog] == [f"f{i}" for i in range(30, 50)]
         assert hub.n_frames == 50
         assert await _drain(late) == ["end"]
 

@@ -143,15 +143,17 @@ class Hub:
         """How many episode frames were published."""
         return self._n_stored + len(self._frames)
 
-    def subscribe(self, limit: int) -> tuple[int, list[str], Subscriber]:
+    def subscribe(self, limit: int) -> tuple[int, list[Frame], Subscriber]:
         """Register a subscriber on the running loop.
 
         Returns
         -------
         n_stored : int
             How many first frames to read from the store.
-        backlog : list of str
-            The frames after those, still in memory (their ``live`` texts).
+        backlog : list of Frame
+            The frames after those, still in memory. Make each one's ``live`` text as it
+            is sent: made all at once, a long backlog's texts would hold up the event loop
+            (up to 200 frames, at 69–237 µs each).
         subscriber : Subscriber
             Gets every later frame, then the end frame.
         """
@@ -162,8 +164,7 @@ class Hub:
                 sub._finish(self._end)
             else:
                 self._subscribers.add(sub)
-        # made outside the lock: a late subscriber's backlog must not hold up ``publish``
-        return n_stored, [frame.live for frame in backlog], sub
+        return n_stored, backlog, sub
 
     def watch(self) -> Watcher:
         """Register a :class:`Watcher` on the running loop (forget it with ``unsubscribe``)."""

@@ -186,10 +186,10 @@ async def _stream_live(websocket: WebSocket, manager: SessionManager, session_id
     try:
         if n_stored:
             await _replay(websocket, manager, session_id, n_stored, gone, timeout)
-        for text in backlog:
+        for frame in backlog:
             if gone.done():
                 return
-            await _send(websocket, episode_text(text), timeout)
+            await _send(websocket, episode_text(frame.live), timeout)
         while True:
             try:
                 text, is_end = await _next(sub, gone)

@@ -234,8 +234,8 @@ async def _stream(websocket: WebSocket, kind: str, job_id: str) -> None:
 
     watcher = asyncio.ensure_future(gone())
     try:
-        for text in backlog:
-            await websocket.send_text(text)
+        for frame in backlog:
+            await websocket.send_text(frame.live)
             await asyncio.sleep(0)
         while True:
             getter = asyncio.ensure_future(sub.next())
