@@ -120,7 +120,7 @@ def test_ended_documents_are_kept_within_a_byte_budget(store: Store, clock: Fake
     for _ in range(9):
         s = m.submit(FakeRun(episodes=2), owner="alice")
         assert s.ended.wait(30)
-        wait_for(lambda sid=s.id: sid in m._ended)  # kept as it ended (see the next test)
+        assert s.id in m._ended  # kept as it ended (see the next test)
         ids.append(s.id)
     size = len(m.ended_document(ids[0])[1])  # type: ignore[index]  # all nine the same size
     for sid in ids:
@@ -143,17 +143,55 @@ def test_ended_documents_are_kept_within_a_byte_budget(store: Store, clock: Fake
 
 
 def test_a_sessions_document_is_kept_as_it_ends(store: Store, clock: FakeClock) -> None:
-    """Encoded by its worker once it has ended, so the first reader (its owner's page,
-    a polling client) is answered from memory, with the bytes the store's copy gives."""
+    """Encoded from memory as it ends, before ``ended`` is set, so the first reader (its
+    owner's page, a polling client) is answered from memory, with the bytes the store's
+    copy gives."""
     m = manager(store, clock)
     s = m.submit(FakeRun(episodes=3), owner="alice")
     assert s.ended.wait(30)
-    wait_for(lambda: s.id in m._ended)
+    assert s.id in m._ended
+    kept = m._ended[s.id][1]
+    m._forget_ended(s.id)
+    fresh = m.ended_document(s.id)  # read back from the store and encoded again
+    assert fresh is not None and fresh[1] == kept and fresh[1] is not kept
+    assert b'"status":"max_episodes"' in kept and kept.count(b'"index":') == 3
+    assert b'"comparison":{"pid":{"iae":[1.0]}}' in kept  # the final summary's progress
+    m.shutdown()
+
+
+def test_a_real_sessions_kept_document_is_the_stored_copys(store: Store, clock: FakeClock
+                                                            ) -> None:
+    """A real catamaran session (gains as numpy arrays, a comparison with LQR, numpy
+    numbers in the summary): the document kept from memory has the bytes a read of the
+    store makes, key order included."""
+    from pidlab.core import jobs
+    m = manager(store, clock)
+    s = m.submit(jobs.prepare_session({"plant": "catamaran", "max_episodes": 4},
+                                      sample_gains=True), owner="alice")
+    assert s.ended.wait(60)
     kept = m._ended[s.id][1]
     m._forget_ended(s.id)
     fresh = m.ended_document(s.id)
-    assert fresh is not None and fresh[1] == kept and fresh[1] is not kept
-    assert b'"status":"max_episodes"' in kept and kept.count(b'"index":') == 3
+    assert fresh is not None and fresh[1] == kept
+    assert kept.count(b'"index":') == 4 and b'"comparison":' in kept
+    m.shutdown()
+
+
+def test_a_session_deleted_as_it_ends_keeps_no_document(store: Store, clock: FakeClock,
+                                                        monkeypatch: pytest.MonkeyPatch) -> None:
+    """A delete between the end's commit and the keeping of its document: nothing is kept
+    for a session that is gone."""
+    m = manager(store, clock)
+    keep = m._keep_finished
+
+    def deleted_first(s: Any, *args: Any) -> None:
+        assert m.delete(s.id)
+        keep(s, *args)
+
+    monkeypatch.setattr(m, "_keep_finished", deleted_first)
+    s = m.submit(FakeRun(episodes=2), owner="alice")
+    assert s.ended.wait(30)
+    assert s.id not in m._ended and m._ended_bytes == 0 and m.ended_document(s.id) is None
     m.shutdown()
 
 
