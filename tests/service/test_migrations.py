@@ -59,6 +59,12 @@ def test_v1_database_migrates_and_reads_everything(v1: Path, expected: dict[str,
         assert conn.execute("PRAGMA journal_mode").fetchone()[0] == "wal"
         columns = {r[1] for r in conn.execute("PRAGMA table_info(sessions)")}
         assert "document" not in columns and "summary" not in columns  # no full copy kept
+        episodes_sql = conn.execute(
+            "SELECT sql FROM sqlite_master WHERE type = 'table' AND name = 'episodes'").fetchone()[0]
+        assert "WITHOUT ROWID" not in episodes_sql.upper()  # step 8: a rowid table
+        assert [r[0] for r in conn.execute("SELECT name FROM sqlite_master WHERE tbl_name = "
+                                           "'episodes' AND type = 'index'")] \
+            == ["sqlite_autoindex_episodes_1"]  # its (session_id, idx) key, unique
         conn.close()
         assert store.integrity_check() == "ok"
         assert store.secret().hex() == expected["secret"]

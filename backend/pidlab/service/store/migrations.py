@@ -167,6 +167,33 @@ def _session_names(conn: sqlite3.Connection) -> None:
     conn.execute("ALTER TABLE sessions ADD COLUMN name TEXT")
 
 
+def _episodes_with_rowid(conn: sqlite3.Connection) -> None:
+    """Version 8: the episodes table as an ordinary (rowid) table, its key an index.
+
+    Version 1 made it ``WITHOUT ROWID``, which keeps each whole row inside the key's
+    B-tree; SQLite advises that only for rows under about a twentieth of a page, and an
+    episode row carries its packed frame (7–36 kB). Committing a 52-episode catamaran
+    session's rows took 1.86 ms, against 0.81 ms as a rowid table, and reading its
+    episodes' costs and gains back 105 against 50 µs (the same rows, 16 KiB pages, in
+    one run). The rows are copied unchanged; the old table's pages go to the free list,
+    which later rows reuse (and :meth:`~pidlab.service.store.db.Database.reclaim` frees).
+    """
+    _script(conn, """
+        CREATE TABLE episodes_v8 (
+            session_id TEXT NOT NULL,
+            idx INTEGER NOT NULL,
+            cost REAL NOT NULL,
+            gains TEXT NOT NULL,
+            frame TEXT NOT NULL,
+            PRIMARY KEY (session_id, idx)
+        );
+        INSERT INTO episodes_v8 (session_id, idx, cost, gains, frame)
+            SELECT session_id, idx, cost, gains, frame FROM episodes ORDER BY session_id, idx;
+        DROP TABLE episodes;
+        ALTER TABLE episodes_v8 RENAME TO episodes
+    """)
+
+
 STEPS: tuple[Step, ...] = (
     Step(1, "initial schema", _initial),
     Step(2, "session setup and progress, no stored document", _setup_and_progress),
@@ -175,6 +202,7 @@ STEPS: tuple[Step, ...] = (
     Step(5, "16 KiB pages", _large_pages, vacuum=True),
     Step(6, "finished grid jobs", _grid_jobs),
     Step(7, "session names", _session_names),
+    Step(8, "episodes in a rowid table", _episodes_with_rowid),
 )
 LATEST = STEPS[-1].version
 
