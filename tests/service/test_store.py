@@ -44,6 +44,30 @@ def test_session_ids_are_long_and_distinct() -> None:
     assert all(len(i) >= 32 for i in ids)  # 24 bytes of randomness in base64
 
 
+def test_a_save_of_more_rows_than_one_insert_holds_keeps_them_all_in_order(store: Store
+                                                                         ) -> None:
+    """Rows go in as multi-row INSERTs of ``INSERT_ROWS``: 2 full ones and a last row here,
+    text and packed frames mixed, every value where it belongs."""
+    from pidlab.service.store.sessions import INSERT_ROWS
+    sid = _make(store)
+    n = 2 * INSERT_ROWS + 1
+    eps = [EpisodeRow(i, 0.5 * i, {"Kp": [[float(i)]]},
+                      f'{{"index":{i}}}' if i % 2 else bytes([i % 256]) * 3) for i in range(1, n + 1)]
+    store.sessions.save(sid, updated_at=2.0, episodes=eps[:7])  # and a second save appends
+    store.sessions.save(sid, updated_at=3.0, episodes=eps[7:])
+    row = store.sessions.get(sid)
+    assert row is not None and row.n_episodes == n and row.updated_at == 3.0
+    assert store.sessions.episodes(sid) == [
+        {"index": i, "cost": 0.5 * i, "gains": {"Kp": [[float(i)]]}} for i in range(1, n + 1)]
+    conn = sqlite3.connect(store.path)
+    try:
+        frames = [r[0] for r in conn.execute(
+            "SELECT frame FROM episodes WHERE session_id = ? ORDER BY idx", (sid,))]
+    finally:
+        conn.close()
+    assert frames == [e.frame for e in eps]
+
+
 def test_session_round_trip(store: Store) -> None:
     sid = _make(store)
     row = store.sessions.get(sid)

@@ -5,6 +5,7 @@ from __future__ import annotations
 import sqlite3
 from collections.abc import Iterator, Sequence
 from dataclasses import dataclass
+from functools import lru_cache
 from typing import TYPE_CHECKING, Any
 
 from pidlab.core.status import SessionStatus
@@ -40,6 +41,21 @@ def gradient_words(kind: Any, L: Any, horizon: Any) -> str | None:
     if hs == [1]:
         return "one-step"
     return f"horizon h = {hs[0]}" if len(hs) == 1 else f"horizon h = {hs[0]}…{hs[-1]}"
+
+
+#: Episode rows per ``INSERT`` statement (5 parameters each, under SQLite's oldest limit of
+#: 999). ``executemany`` steps each row on its own, and Python's sqlite3 lets go of the GIL
+#: around every step: with another thread running Python (the session's worker computing
+#: its comparison), each step waited for the GIL again. A 52-row commit against a thread
+#: busy in Python took 361 ms row by row and 22 ms as one statement (idle: 0.86 and 1.03 ms).
+INSERT_ROWS = 150
+
+
+@lru_cache(maxsize=INSERT_ROWS)
+def _insert_episodes(n: int) -> str:
+    """``INSERT`` of ``n`` episode rows in one statement."""
+    return ("INSERT INTO episodes (session_id, idx, cost, gains, frame) VALUES "
+            + ", ".join(["(?, ?, ?, ?, ?)"] * n))
 
 
 def _text(obj: Any) -> str:
@@ -199,12 +215,11 @@ class SessionRepository:
             # packed like a frame: a catamaran session's full-resolution run is 60 kB in
             # 34 µs, against 137 kB of JSON in 0.45 ms on the way to the session's end
             args.append(None if best_trajectory is None else stored_frames.pack(best_trajectory))
-        rows = [(session_id, e.index, e.cost, _text(e.gains), e.frame) for e in episodes]
+        values = [v for e in episodes for v in (session_id, e.index, e.cost, _text(e.gains), e.frame)]
         with self._db.write() as conn:
-            if rows:
-                conn.executemany(
-                    "INSERT INTO episodes (session_id, idx, cost, gains, frame)"
-                    " VALUES (?, ?, ?, ?, ?)", rows)
+            for start in range(0, len(episodes), INSERT_ROWS):
+                chunk = values[5 * start:5 * (start + INSERT_ROWS)]
+                conn.execute(_insert_episodes(len(chunk) // 5), chunk)
             conn.execute(f"UPDATE sessions SET {', '.join(sets)} WHERE id = ?",
                          (*args, session_id))
 
