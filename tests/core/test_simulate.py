@@ -13,7 +13,7 @@ from pidlab.core.errors import PidlabError
 from pidlab.core.learning import Learner, StopRule
 from pidlab.core.plants import catalog
 from pidlab.core.scenario import make_scenario
-from pidlab.core.simulate import LearningLaw, decimation, simulate
+from pidlab.core.simulate import LearningLaw, Trajectory, decimation, kept_samples, simulate
 
 from .reference import (
     CAT_A,
@@ -175,6 +175,38 @@ def test_frames_are_decimated_single_precision_and_full_runs_are_not():
     assert_allclose(frame["y"], full["y"][idx], rtol=1e-6, atol=1e-9)
     assert np.asarray(result["y"]).dtype == np.float64
 
+
+
+@pytest.mark.parametrize(("n", "max_points"), [(1501, 300), (7, 300), (1, 300), (0, 300)])
+@pytest.mark.parametrize("t_dtype", [np.float64, np.float32])
+def test_display_samples_are_numpys_indexing_and_cast_exactly(n, max_points, t_dtype):
+    """The compiled copy (float64 signals, as the engine makes them; others take numpy's
+    path) against numpy's ``t[idx]`` and ``astype(np.float32)``: equal bit for bit,
+    including a value past single precision's range (an infinity in both), a value that
+    rounds, and inputs that are views with a stride."""
+    rng = np.random.default_rng(3)
+    t = (np.arange(n) * 0.1).astype(t_dtype)
+    wide = rng.normal(size=(n, 4)) * 1e3
+    if n:
+        wide[-1, 0] = 4e38  # past float32's largest, 3.4e38
+        wide[0, 1] = 1.0 + 2.0 ** -30  # rounds to 1.0 in single precision
+    y, u = wide[:, ::2], wide[:, 1::2]  # views with a stride
+    idx = decimation(n, max_points)
+    traj = Trajectory(t=t, y=y, u=u, w=u, ref=y, cost=0.0, diverged=False, reason="", k_on=0,
+                      u0=np.zeros(2))
+    with np.errstate(over="ignore"):
+        got = traj.to_dict(max_points)
+        want = {"t": t[idx], "y": y[idx].astype(np.float32), "u": u[idx].astype(np.float32)}
+    for key in want:
+        assert got[key].dtype == want[key].dtype and got[key].shape == want[key].shape
+        assert got[key].tobytes() == want[key].tobytes(), key
+    if n:
+        assert np.isinf(got["y"][-1, 0]) and got["u"][0, 0] == np.float32(1.0)
+    # the shared index arrays the engine is given stay writable: a read-only ``keep`` is
+    # another argument type to numba (a second compiled loop, and the dispatcher each call)
+    assert kept_samples(n, max_points).flags.writeable
+    if not isinstance(idx, slice):
+        assert idx.flags.writeable
 
 # -- conventions (docs/paper.md §10): simulate's options ------------------------------------
 

@@ -420,8 +420,8 @@ def warmup() -> None:
         for conventions in verdicts.CONVENTION_SETS:  # a loop is compiled per convention set
             run = prepare_session({"plant": plant_id, "max_episodes": 1, **conventions,
                                    "scenario": {"duration": 30 * dt, "control_start": 0.0}})
-            for _ in run:
-                pass
+            for record in run:
+                record.to_frame()  # and the stream frame's compiled copy (engine.display)
             # the delayed-regressor loop too (horizon and impulse gradients): one tap at lag 1
             law = replace(run.law, taps=(np.array([1]), run.law.jacobian[None]))
             for _ in learning.Learner(run.plant, run.scenario, run.learner.pid, law,

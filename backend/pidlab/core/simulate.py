@@ -11,6 +11,7 @@ import numpy as np
 from pidlab.core import engine
 from pidlab.core.controllers import Controller, Gains
 from pidlab.core.engine import EpisodeStatus
+from pidlab.core.engine.display import display_samples
 from pidlab.core.errors import ParameterError
 from pidlab.core.plants.base import Plant
 from pidlab.core.scenario import Scenario
@@ -103,9 +104,13 @@ class Trajectory:
         for a plot and halves what a WebSocket frame carries."""
         if max_points is None:
             return {"t": self.t, "y": self.y, "u": self.u}
-        idx = decimation(self.t.shape[0], max_points)
-        return {"t": self.t[idx], "y": self.y[idx].astype(np.float32),
-                "u": self.u[idx].astype(np.float32)}
+        idx = display_index(self.t.shape[0], max_points)
+        if not self.t.dtype == self.y.dtype == self.u.dtype == np.float64:  # not from the engine
+            return {"t": self.t[idx], "y": self.y[idx].astype(np.float32),
+                    "u": self.u[idx].astype(np.float32)}
+        t, y, u = display_samples(np.ascontiguousarray(self.t), np.ascontiguousarray(self.y),
+                                  np.ascontiguousarray(self.u), idx)  # C order: one compiled type
+        return {"t": t, "y": y, "u": u}
 
 
 @lru_cache(maxsize=64)
@@ -114,6 +119,20 @@ def decimation(n: int, max_points: int) -> np.ndarray | slice:
     if n <= max_points:
         return slice(None)
     return np.unique(np.linspace(0, n - 1, max_points).round().astype(int))
+
+
+@lru_cache(maxsize=64)
+def display_index(n: int, max_points: int) -> np.ndarray:
+    """:func:`kept_samples`, made once per (n, max_points) and read-only (it is shared).
+
+    A copy: :func:`kept_samples` may hand out :func:`decimation`'s own cached array, which
+    the engine is given as ``Record.keep``, and a read-only ``keep`` is another argument
+    type to numba, so every episode went through its dispatcher again (and a second copy
+    of the loop was compiled): the loop took 55 % longer.
+    """
+    kept = kept_samples(n, max_points).copy()
+    kept.flags.writeable = False
+    return kept
 
 
 def kept_samples(n: int, max_points: int) -> np.ndarray:

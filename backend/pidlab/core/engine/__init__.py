@@ -11,6 +11,7 @@ Read it in this order (file names follow the paper's structure):
     dynamics.py   how plants plug in: a NamedTuple of parameters and a compiled step
                   registered for it (x⁺ = Φx + Γu here; nonlinear plants beside the plant)
     loop.py       run_episode: the sample loop calling the above, compiled per dynamics
+    display.py    an episode's signals at a plot's samples, in single precision (frames)
 
 numba compiles it (``cache=True`` keeps the machine code on disk, ``nogil=True`` lets
 sessions run in parallel threads). Dimensions are tiny (n ≤ 50, p, q ≤ 10), so explicit
