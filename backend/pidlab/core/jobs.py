@@ -31,6 +31,7 @@ from pidlab.contract.requests import (
 from pidlab.core import analysis, boundary, gradient, learning, verdicts
 from pidlab.core.controllers import Controller, checked_controller
 from pidlab.core.controllers.pid import Pid
+from pidlab.core.engine import display
 from pidlab.core.errors import ParameterError, PidlabError
 from pidlab.core.learning import FRAME_POINTS
 from pidlab.core.loop import SampledPlant, sampled_plant
@@ -415,13 +416,14 @@ def warmup() -> None:
     The kernel is cached on disk by numba; a server calls this at start-up in a thread
     and the container image calls it at build time. Each plant runs one short episode.
     """
+    display.warmup()  # the stream frames' compiled copies and checks
     for plant_id in plants.plant_ids():
         dt = plants.get_plant(plant_id).dt
         for conventions in verdicts.CONVENTION_SETS:  # a loop is compiled per convention set
             run = prepare_session({"plant": plant_id, "max_episodes": 1, **conventions,
                                    "scenario": {"duration": 30 * dt, "control_start": 0.0}})
-            for record in run:
-                record.to_frame()  # and the stream frame's compiled copy (engine.display)
+            for _ in run:
+                pass
             # the delayed-regressor loop too (horizon and impulse gradients): one tap at lag 1
             law = replace(run.law, taps=(np.array([1]), run.law.jacobian[None]))
             for _ in learning.Learner(run.plant, run.scenario, run.learner.pid, law,

@@ -11,7 +11,7 @@ import numpy as np
 from pidlab.core import engine
 from pidlab.core.controllers import Controller, Gains
 from pidlab.core.engine import EpisodeStatus
-from pidlab.core.engine.display import display_samples
+from pidlab.core.engine.display import display_samples, single_precision
 from pidlab.core.errors import ParameterError
 from pidlab.core.plants.base import Plant
 from pidlab.core.scenario import Scenario
@@ -94,8 +94,8 @@ class Trajectory:
             return None
         if g.shape[1] != kept_samples(self.t.shape[0], max_points).shape[0]:
             return None
-        single = g.astype(np.float32)
-        out = single if np.isfinite(single).all() else g
+        single, finite = single_precision(g)
+        out = single if finite else g
         return {"Kp": out[0], "Ki": out[1], "Kd": out[2]}
 
     def to_dict(self, max_points: int | None = None) -> dict[str, Any]:

@@ -13,8 +13,12 @@ switch interval of 5 ms.
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 from numba import njit
+
+_COMPILED_FLOATS = (np.dtype(np.float32), np.dtype(np.float64))
 
 
 @njit(cache=True)
@@ -35,3 +39,58 @@ def display_samples(t: np.ndarray, y: np.ndarray, u: np.ndarray, idx: np.ndarray
         for i in range(u.shape[1]):
             ud[j, i] = u[k, i]
     return td, yd, ud
+
+
+@njit(cache=True)
+def _all_finite(a: np.ndarray) -> bool:  # pragma: no cover - compiled
+    for v in a:  # noqa: SIM110 - a plain loop compiles to a plain loop
+        if not math.isfinite(v):
+            return False
+    return True
+
+
+def all_finite(a: np.ndarray) -> bool:
+    """Whether every entry of ``a`` is finite (numpy's ``isfinite(a).all()``).
+
+    numpy lets go of the interpreter lock in a ufunc over more than 500 entries (a
+    frame's outputs hold 600, its sample gains 1200 each); on the server's writer thread
+    taking the lock back waited for the session's worker or the event loop. A frame took
+    62 µs to pack at the median but 266 µs on average. Writable C-ordered float32 and
+    float64 arrays (every frame's) go through one compiled loop that keeps the lock;
+    anything else asks numpy.
+    """
+    if a.dtype in _COMPILED_FLOATS and a.flags.c_contiguous and a.flags.writeable:
+        return bool(_all_finite(a.reshape(-1)))
+    return bool(np.isfinite(a).all())
+
+
+@njit(cache=True)
+def _single(g: np.ndarray) -> tuple[np.ndarray, bool]:  # pragma: no cover - compiled
+    out = np.empty(g.shape[0], np.float32)
+    finite = True
+    for i in range(g.shape[0]):
+        out[i] = g[i]
+        if not math.isfinite(out[i]):
+            finite = False
+    return out, finite
+
+
+def single_precision(g: np.ndarray) -> tuple[np.ndarray, bool]:
+    """``(g.astype(np.float32), whether all of that is finite)``, as numpy gives them,
+    holding the interpreter lock (see :func:`all_finite`) for C-ordered float64 ``g``."""
+    if g.dtype == np.float64 and g.flags.c_contiguous and g.flags.writeable:
+        out, finite = _single(g.reshape(-1))
+        return out.reshape(g.shape), bool(finite)
+    with np.errstate(over="ignore"):
+        single = g.astype(np.float32)
+    return single, bool(np.isfinite(single).all())
+
+
+def warmup() -> None:
+    """Load (or compile) this module's loops for the argument types frames give them."""
+    for dtype in _COMPILED_FLOATS:
+        all_finite(np.zeros(1, dtype))
+    single_precision(np.zeros((3, 1, 1, 1)))
+    index = np.zeros(1, np.int64)
+    index.flags.writeable = False  # as the shared display index is
+    display_samples(np.zeros(1), np.zeros((1, 1)), np.zeros((1, 1)), index)

@@ -262,10 +262,14 @@ class EpisodeLoop:
         return EpisodeStatus(status), int(k_end), float(cost)
 
 
-@njit(cache=True, nogil=True)
+@njit(cache=True)
 def all_finite(Kp: np.ndarray, Ki: np.ndarray, Kd: np.ndarray) -> bool:  # pragma: no cover
     """Whether every entry of the three gain matrices is finite (numpy's ``isfinite(..).all()``
-    three times costs 13 µs, about 5 % of a paper-wave episode)."""
+    three times costs 13 µs, about 5 % of a paper-wave episode).
+
+    It keeps the interpreter lock: it needs it for well under a microsecond, and a worker
+    that lets go of it must wait to take it back from whichever thread took it meanwhile
+    (see ``engine/display.py``)."""
     for m in (Kp, Ki, Kd):
         for v in m.flat:
             if not math.isfinite(v):

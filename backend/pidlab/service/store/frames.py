@@ -21,6 +21,7 @@ from typing import Any
 
 import numpy as np
 
+from pidlab.core.engine.display import all_finite
 from pidlab.core.learning import SAMPLE_GAINS
 from pidlab.encoding import NonFiniteError, dumps, loads
 
@@ -38,7 +39,7 @@ def pack(values: dict[str, Any]) -> bytes:
     def strip(value: Any) -> Any:
         if isinstance(value, np.ndarray):
             array = np.ascontiguousarray(value)
-            if array.dtype.kind in "fc" and not np.isfinite(array).all():
+            if array.dtype.kind in "fc" and not all_finite(array):
                 raise NonFiniteError("non-finite number in an episode frame's arrays")
             arrays.append(array)
             return {_ARRAY: [array.dtype.str, list(array.shape)]}
