@@ -177,6 +177,44 @@ def test_a_real_sessions_kept_document_is_the_stored_copys(store: Store, clock: 
     m.shutdown()
 
 
+@pytest.mark.parametrize(("setup", "progress", "episodes", "reason"), [
+    ({"request": {"plant": "x"}, "jacobian": [[1.0]]}, {"gains": {"Kp": [[2.0]]}, "best_cost": None},
+     [{"index": 1, "cost": 0.5, "gains": {"Kp": [[1.0]]}}], None),
+    ({}, {"comparison": {"pid": {"iae": [1.0], "why": None}}}, [], "stopped by the user"),
+    ({"request": {}}, {}, [{"index": 1, "cost": 2.0, "gains": {}}], None),
+    ({}, {}, [], None),
+])
+def test_the_finished_document_is_the_whole_documents_encoding(setup, progress, episodes, reason
+                                                               ) -> None:
+    """Joined from the parts as the store encodes them, it is byte for byte what encoding
+    ``session_document`` gives, empty parts included."""
+    from pidlab.core import jobs
+    from pidlab.core.status import SessionStatus
+    from pidlab.encoding import dumps
+    from pidlab.service.sessions import finished_document
+    from pidlab.service.store.sessions import progress_text
+    status = SessionStatus.STOPPED if reason else SessionStatus.MAX_EPISODES
+    got = finished_document("s1", status, reason, episodes, dumps(setup),
+                            progress_text(progress).encode())
+    assert got == dumps(jobs.session_document("s1", status=status.value, reason=reason,
+                                              episodes=episodes, summary={**setup, **progress}))
+
+
+def test_a_setup_whose_keys_clash_with_the_documents_is_not_joined(store: Store,
+                                                                   clock: FakeClock) -> None:
+    """A summary with a ``status`` of its own (the document's value would be replaced by
+    it): nothing is kept, and a read encodes the stored copy as a whole."""
+    m = manager(store, clock)
+    run = FakeRun(episodes=2)
+    real_summary = run.summary
+    run.summary = lambda: {**real_summary(), "status": "odd"}  # type: ignore[method-assign]
+    s = m.submit(run, owner="alice")
+    assert s.setup is None and s.ended.wait(30) and s.id not in m._ended
+    fresh = m.ended_document(s.id)
+    assert fresh is not None and b'"status":"odd"' in fresh[1]
+    m.shutdown()
+
+
 def test_a_session_deleted_as_it_ends_keeps_no_document(store: Store, clock: FakeClock,
                                                         monkeypatch: pytest.MonkeyPatch) -> None:
     """A delete between the end's commit and the keeping of its document: nothing is kept

@@ -41,7 +41,7 @@ from pidlab.service.scheduler import LIGHT_COST, FairScheduler, Ticket
 from pidlab.service.settings import Settings
 from pidlab.service.store import SessionRow, Store, new_id
 from pidlab.service.store.frames import PackedFrame
-from pidlab.service.store.sessions import SessionSummary, split_summary
+from pidlab.service.store.sessions import SessionSummary, progress_text, split_summary
 
 log = logging.getLogger("pidlab.sessions")
 
@@ -148,14 +148,16 @@ class LiveSession:
     recorded or it was deleted: nothing more is written for it; ``ended`` is set once its
     end is announced and its finished document kept. ``stop_reason`` says why it is being
     stopped when it is not its owner stopping it (a shutdown). ``setup`` is the summary's
-    part the store wrote at creation (:func:`~pidlab.service.store.sessions.split_summary`).
+    part the store wrote at creation (:func:`~pidlab.service.store.sessions.split_summary`),
+    encoded (``None``: its keys would clash with the document's own, see
+    :func:`finished_document`).
     """
 
     info: SessionInfo
     run: SessionRunLike
     state: SessionState
     buffer: EpisodeBuffer
-    setup: dict[str, Any] = field(default_factory=dict)
+    setup: bytes | None = None
     hub: Hub = field(default_factory=Hub)
     lock: threading.Lock = field(default_factory=threading.Lock)
     ended: threading.Event = field(default_factory=threading.Event)
@@ -377,7 +379,7 @@ class SessionManager:
             with self._lock:
                 self._reserved.remove(info)
         s = LiveSession(info, run, SessionState(SessionStatus.QUEUED, None, now),
-                        EpisodeBuffer(self._clock.monotonic, summary), setup=split_summary(summary)[0])
+                        EpisodeBuffer(self._clock.monotonic, summary), setup=_setup_text(summary))
         with self._lock:
             closing = self._closing
             if not closing:
@@ -584,9 +586,10 @@ class SessionManager:
             flush = s.buffer.take()
             episodes: list[dict[str, Any]] | None = None
             try:
+                progress = progress_text(summary)  # encoded once: stored, and kept below
                 self.store.sessions.save(
                     s.id, updated_at=now, status=status, reason=reason, episodes=flush.episodes,
-                    progress=summary, best=flush.best, best_trajectory=trajectory,
+                    progress=progress, best=flush.best, best_trajectory=trajectory,
                 )
                 s.buffer.committed(flush)
                 episodes = list(s.buffer.episodes)
@@ -603,27 +606,24 @@ class SessionManager:
             s.closed = True
         s.hub.close(end_frame(status, reason))
         if episodes is not None and not self._closing:
-            self._keep_finished(s, now, status, reason, episodes, summary)
+            self._keep_finished(s, now, status, reason, episodes, progress)
         with self._lock:
             if self._live.get(s.id) is s:
                 del self._live[s.id]
         s.ended.set()
 
     def _keep_finished(self, s: LiveSession, updated_at: float, status: SessionStatus,
-                       reason: str | None, episodes: list[dict[str, Any]],
-                       summary: dict[str, Any]) -> None:
+                       reason: str | None, episodes: list[dict[str, Any]], progress: str) -> None:
         """Encode and keep the document a read of the just-committed end would give.
 
         Its owner's page, or a polling client, reads it next. Made from what is in memory
-        (the setup written at creation, the final summary's progress, the episodes), it is
-        the stored copy's bytes in a third of the time: 0.9 against 2.8 ms for a catamaran
-        session, which read the episodes and summary back and decoded them.
+        (the setup encoded at creation, the final progress as just stored, the episodes),
+        it is the stored copy's bytes in a fraction of the time (:func:`finished_document`).
         """
-        _, progress = split_summary(summary)
-        document = jobs.session_document(s.id, status=status.value, reason=reason,
-                                         episodes=episodes, summary={**s.setup, **progress})
+        if s.setup is None:
+            return
         try:
-            body = dumps(document)
+            body = finished_document(s.id, status, reason, episodes, s.setup, progress.encode())
         except (TypeError, ValueError):  # deliberate: a read goes to the store, and says why
             log.debug("session %s: its document was not kept", s.id[:8], exc_info=True)
             return
@@ -700,6 +700,31 @@ def _live_view(s: LiveSession, position: int | None) -> SessionView:
     return SessionView(s.id, s.owner, s.info.plant, s.state.status.value, s.state.reason,
                        s.info.created_at, s.state.updated_at, len(s.buffer.episodes),
                        best[1] if best else None, doc, position)
+
+
+#: The keys :func:`~pidlab.core.jobs.session_document` puts before the summary's.
+_DOCUMENT_HEAD = frozenset({"id", "status", "reason", "episodes"})
+
+
+def _setup_text(summary: dict[str, Any]) -> bytes | None:
+    """The encoded setup of ``summary`` for :func:`finished_document` (``None`` if its keys
+    clash with the document's head: the summary's value would replace the head's)."""
+    setup, _ = split_summary(summary)
+    return None if _DOCUMENT_HEAD & setup.keys() else dumps(setup)
+
+
+def finished_document(session_id: str, status: SessionStatus, reason: str | None,
+                      episodes: list[dict[str, Any]], setup: bytes, progress: bytes) -> bytes:
+    """``dumps(session_document(...))`` of an ended session, from its setup and progress as
+    encoded for the store (each checked finite then): the JSON objects' members are
+    joined, so the large progress (its comparison with the baseline) is not encoded, and
+    searched for non-finite numbers, a second time. A catamaran session's document took
+    668 µs to encode whole, 573 µs of it for the progress.
+    """
+    head = dumps({"id": session_id, "status": status.value, "reason": reason,
+                  "episodes": episodes})
+    members = [head[1:-1], *(part[1:-1] for part in (setup, progress) if len(part) > 2)]
+    return b"{" + b",".join(members) + b"}"
 
 
 def end_frame(status: SessionStatus | str, reason: str | None) -> str:

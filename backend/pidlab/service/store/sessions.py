@@ -31,6 +31,12 @@ def split_summary(summary: dict[str, Any]) -> tuple[dict[str, Any], dict[str, An
     return setup, progress
 
 
+def progress_text(summary: dict[str, Any]) -> str:
+    """The ``progress`` column's text for ``summary``: its :data:`PROGRESS_KEYS`, encoded
+    (and checked finite). :meth:`SessionRepository.save` takes it as it is."""
+    return _text({k: v for k, v in summary.items() if k in PROGRESS_KEYS})
+
+
 def gradient_words(kind: Any, L: Any, horizon: Any) -> str | None:
     """The gradient a stored setup used, in a few words (the listing's ``gradient``)."""
     if kind == "impulse" and isinstance(L, int):
@@ -183,7 +189,7 @@ class SessionRepository:
         episodes: Sequence[EpisodeRow] = (),
         status: SessionStatus | str | None = None,
         reason: str | None = UNSET,
-        progress: dict[str, Any] | None = None,
+        progress: dict[str, Any] | str | None = None,
         best: tuple[int, float] | None = None,
         best_trajectory: Any | None = UNSET,
     ) -> None:
@@ -191,7 +197,8 @@ class SessionRepository:
 
         The only write path of both tables after creation: flushes, status changes and
         the end of a session all come here. ``progress`` is the summary's changing part
-        (:data:`PROGRESS_KEYS`); other summary keys are ignored (they are the setup).
+        (:data:`PROGRESS_KEYS`); other summary keys are ignored (they are the setup). Given
+        as text, it is :func:`progress_text`'s, written as it is.
         """
         sets = ["updated_at = ?"]
         args: list[Any] = [updated_at]
@@ -206,7 +213,7 @@ class SessionRepository:
             args.append(reason)
         if progress is not None:
             sets.append("progress = ?")
-            args.append(_text({k: v for k, v in progress.items() if k in PROGRESS_KEYS}))
+            args.append(progress if isinstance(progress, str) else progress_text(progress))
         if best is not None:
             sets += ["best_episode = ?", "best_cost = ?"]
             args += [best[0], best[1]]
