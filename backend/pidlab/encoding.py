@@ -28,7 +28,9 @@ def _check(obj: Any, path: str) -> None:
         if not math.isfinite(obj):
             raise NonFiniteError(f"non-finite number at {path or 'top level'}")
     elif isinstance(obj, np.ndarray):
-        if obj.dtype.kind in "fc" and not np.isfinite(obj).all():
+        if obj.dtype.kind == "O":  # written as its list (``_default``): look at that
+            _check(obj.tolist(), path)
+        elif obj.dtype.kind in "fc" and not np.isfinite(obj).all():
             raise NonFiniteError(f"non-finite number in array at {path or 'top level'}")
     elif isinstance(obj, dict):
         for key, value in obj.items():
@@ -51,12 +53,52 @@ def _check_child(value: Any, path: str) -> None:
         return  # (bool is an int)
     if isinstance(value, (dict, list, tuple)):
         try:
-            hides = b"null" in orjson.dumps(value, default=_default, option=_OPTIONS)
+            nulls = orjson.dumps(value, default=_default, option=_OPTIONS).count(b"null")
         except TypeError:  # something unserialisable inside: walk it to find what
-            hides = True
-        if not hides:
+            nulls = -1
+        # every None is one null and nothing else writes fewer: as many nulls as Nones
+        # means none of them is a NaN or an infinity (a session's comparison with the
+        # baseline: its Nones counted in 44 µs, against 450 µs to walk its numbers)
+        if nulls == 0 or (nulls > 0 and _nones(value) == nulls):
             return
     _check(value, path)
+
+
+_SCALARS = frozenset({float, int, bool, str})
+_SCALARS_OR_NONE = _SCALARS | {type(None)}
+
+
+def _nones(obj: Any) -> int | None:
+    """How many Nones ``obj`` holds as values (so how many nulls orjson writes for them);
+    ``None`` when that cannot be told without a full walk (an object orjson encodes its
+    own way, a numpy array of objects)."""
+    kind = type(obj)
+    if obj is None:
+        return 1
+    if kind in _SCALARS:
+        return 0
+    if kind is list or kind is tuple:
+        kinds = set(map(type, obj))
+        if kinds <= _SCALARS:
+            return 0
+        if kinds <= _SCALARS_OR_NONE:
+            return obj.count(None)
+        values: Any = obj
+    elif kind is dict:
+        values = obj.values()
+    elif isinstance(obj, np.ndarray):
+        return 0 if obj.dtype.kind in "biufc" else None
+    elif isinstance(obj, (np.generic, float, int, str)):
+        return 0
+    else:
+        return None
+    total = 0
+    for value in values:
+        n = _nones(value)
+        if n is None:
+            return None
+        total += n
+    return total
 
 
 def _default(obj: Any) -> Any:

@@ -117,3 +117,28 @@ def test_an_unserialisable_value_is_a_type_error_unless_a_non_finite_number_is_t
         dumps({"a": [None, object()], "b": 1.0})
     with pytest.raises(NonFiniteError):
         dumps({"a": [None, object()], "b": [math.inf]})
+
+
+@pytest.mark.parametrize("bad", BAD, ids=["nan", "inf", "-inf"])
+@pytest.mark.parametrize("wrap", [
+    lambda x: {"reason": None, "c": {"st": None, "v": x}},
+    lambda x: {"reason": None, "c": [[None, 1.0], [2.0, x]]},
+    lambda x: {"reason": None, "c": {None: 1.0, "v": x}},  # a None key writes a "null" too
+    lambda x: {"reason": None, "c": ["null", None, x]},  # and so does the word
+    lambda x: {"reason": None, "c": [None, np.array([None, x], dtype=object)]},
+    lambda x: {"reason": None, "c": [None, np.array([1.0, x])]},
+    lambda x: {"reason": None, "c": [None, {"d": [np.float64(x)]}]},
+    lambda x: {"reason": None, "c": (None, [1.0, x], None)},
+], ids=["dict", "rows", "none-key", "word", "object-array", "array", "np-scalar", "tuple"])
+def test_a_non_finite_number_among_as_many_nulls_as_nones_elsewhere_is_found(wrap, bad):
+    """A part whose nulls are all Nones is let through uncounted; one null too many (a
+    NaN or an infinity, written as null) has it walked, and the number is found."""
+    with pytest.raises(NonFiniteError):
+        dumps(wrap(bad))
+
+
+def test_a_part_whose_nulls_are_all_nones_encodes_as_orjson_does():
+    doc = {"reason": None, "c": {"st": [None, 1.0], "rows": [[None, 2.0]] * 30, "n": None,
+                                 "a": np.array([1.0, 2.0]), "w": ["text", None]}}
+    assert loads(dumps(doc)) == json.loads(json.dumps(
+        {**doc, "c": {**doc["c"], "a": [1.0, 2.0]}}))
