@@ -718,8 +718,8 @@ def finished_document(session_id: str, status: SessionStatus, reason: str | None
     """``dumps(session_document(...))`` of an ended session, from its setup and progress as
     encoded for the store (each checked finite then): the JSON objects' members are
     joined, so the large progress (its comparison with the baseline) is not encoded, and
-    searched for non-finite numbers, a second time. A catamaran session's document took
-    668 µs to encode whole, 573 µs of it for the progress.
+    searched for non-finite numbers, a second time: it is most of the document's cost (a
+    catamaran session's: 346 of 454 µs).
     """
     head = dumps({"id": session_id, "status": status.value, "reason": reason,
                   "episodes": episodes})
