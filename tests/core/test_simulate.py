@@ -178,14 +178,16 @@ def test_frames_are_decimated_single_precision_and_full_runs_are_not():
 
 
 @pytest.mark.parametrize(("n", "max_points"), [(1501, 300), (7, 300), (1, 300), (0, 300)])
-@pytest.mark.parametrize("t_dtype", [np.float64, np.float32])
+@pytest.mark.parametrize("t_dtype", [np.float64, np.float32, "read-only"])
 def test_display_samples_are_numpys_indexing_and_cast_exactly(n, max_points, t_dtype):
     """The compiled copy (float64 signals, as the engine makes them; others take numpy's
     path) against numpy's ``t[idx]`` and ``astype(np.float32)``: equal bit for bit,
     including a value past single precision's range (an infinity in both), a value that
     rounds, and inputs that are views with a stride."""
     rng = np.random.default_rng(3)
-    t = (np.arange(n) * 0.1).astype(t_dtype)
+    t = (np.arange(n) * 0.1).astype(np.float64 if t_dtype == "read-only" else t_dtype)
+    if t_dtype == "read-only":
+        t.flags.writeable = False
     wide = rng.normal(size=(n, 4)) * 1e3
     if n:
         wide[-1, 0] = 4e38  # past float32's largest, 3.4e38

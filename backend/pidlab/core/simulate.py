@@ -105,11 +105,13 @@ class Trajectory:
         if max_points is None:
             return {"t": self.t, "y": self.y, "u": self.u}
         idx = display_index(self.t.shape[0], max_points)
-        if not self.t.dtype == self.y.dtype == self.u.dtype == np.float64:  # not from the engine
+        signals = (self.t, self.y, self.u)
+        if not all(a.dtype == np.float64 and a.flags.writeable for a in signals):
+            # not the engine's (writable float64): numpy, rather than another compiled type
             return {"t": self.t[idx], "y": self.y[idx].astype(np.float32),
                     "u": self.u[idx].astype(np.float32)}
         t, y, u = display_samples(np.ascontiguousarray(self.t), np.ascontiguousarray(self.y),
-                                  np.ascontiguousarray(self.u), idx)  # C order: one compiled type
+                                  np.ascontiguousarray(self.u), idx)  # C order: one type
         return {"t": t, "y": y, "u": u}
 
 
