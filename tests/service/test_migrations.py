@@ -65,6 +65,7 @@ def test_v1_database_migrates_and_reads_everything(v1: Path, expected: dict[str,
         assert [r[0] for r in conn.execute("SELECT name FROM sqlite_master WHERE tbl_name = "
                                            "'episodes' AND type = 'index'")] \
             == ["sqlite_autoindex_episodes_1"]  # its (session_id, idx) key, unique
+        assert conn.execute("PRAGMA freelist_count").fetchone()[0] == 0  # freed pages given back
         conn.close()
         assert store.integrity_check() == "ok"
         assert store.secret().hex() == expected["secret"]

@@ -40,7 +40,9 @@ class Database:
         with self._lock:
             done = migrations.migrate(self._writer)
         if done:
-            log.info("database %s migrated through steps %s", self.path, done)
+            freed = self.reclaim()  # pages of the tables a step rebuilt or dropped
+            log.info("database %s migrated through steps %s (%d free pages given back)",
+                     self.path, done, freed)
 
     def _connect(self, *, read_only: bool = False) -> sqlite3.Connection:
         conn = sqlite3.connect(

@@ -176,7 +176,8 @@ def _episodes_with_rowid(conn: sqlite3.Connection) -> None:
     session's rows took 1.86 ms, against 0.81 ms as a rowid table, and reading its
     episodes' costs and gains back 105 against 50 µs (the same rows, 16 KiB pages, in
     one run). The rows are copied unchanged; the old table's pages go to the free list,
-    which later rows reuse (and :meth:`~pidlab.service.store.db.Database.reclaim` frees).
+    which :class:`~pidlab.service.store.db.Database` gives back to the file system after
+    migrating, so a lab's database does not stay twice its size after the upgrade.
     """
     _script(conn, """
         CREATE TABLE episodes_v8 (
