@@ -50,10 +50,14 @@ class FakeRun:
     states: int = 4
     samples: int = 100
     gated: bool = False
+    #: set: :meth:`outcome` waits until it is released (a session held in its last step)
+    hold_outcome: threading.Event | None = None
+    measure_boundary: bool = False
     plant: Any = None
     scenario: Any = None
     request: dict[str, Any] = field(default_factory=dict)
     started: threading.Event = field(default_factory=threading.Event)
+    in_outcome: threading.Event = field(default_factory=threading.Event)
     produced: int = 0
     waiting: int = 0
     _gate: threading.Semaphore = field(default_factory=lambda: threading.Semaphore(0))
@@ -104,6 +108,9 @@ class FakeRun:
                 "request": self.request, "jacobian": [[1.0]], "plant": "fake"}
 
     def outcome(self) -> dict[str, Any]:
+        if self.hold_outcome is not None:
+            self.in_outcome.set()
+            self.hold_outcome.wait(30)
         return {**self.summary(), "comparison": {"pid": {"iae": [1.0]}}}
 
     def best_trajectory(self) -> dict[str, Any] | None:

@@ -81,8 +81,8 @@ def test_flush_policy_on_the_injected_clock(store: Store, clock: FakeClock) -> N
     m.shutdown()
 
 
-def test_episodes_reach_the_writer_in_batches_on_the_injected_clock(store: Store,
-                                                                    clock: FakeClock) -> None:
+def test_frames_reach_the_writer_in_batches_on_the_injected_clock(store: Store,
+                                                                  clock: FakeClock) -> None:
     m = manager(store, clock, writer_batch=WRITER_BATCH_SECONDS)
     run = FakeRun(episodes=7, gated=True)
     s = m.submit(run, owner="alice")
@@ -90,11 +90,12 @@ def test_episodes_reach_the_writer_in_batches_on_the_injected_clock(store: Store
     wait_for(lambda: s.hub.n_frames == 1)  # the first episode is handed over at once
     run.step(2)
     wait_for(lambda: run.produced == 3)
-    run.step()  # the fourth runs; the clock has not moved: episodes 2 to 4 are held
+    run.step()  # the fourth runs; the clock has not moved: frames 2 to 4 are held
     wait_for(lambda: run.waiting == 5)  # the worker has taken the fourth and asks for more
     m._writer.submit(lambda: None).result()  # and the writer has done all it was handed
     assert s.hub.n_frames == 1
-    assert m.view(s.id).n_episodes == 1  # type: ignore[union-attr]  # readers see the same
+    # the episodes themselves are kept as they end: a reader sees all four
+    assert [e["index"] for e in m.view(s.id).document["episodes"]] == [1, 2, 3, 4]  # type: ignore[union-attr]
     clock.advance(WRITER_BATCH_SECONDS)
     run.step()  # the fifth ends a batch's time after the first: 2 to 5 go together
     wait_for(lambda: s.hub.n_frames == 5)
@@ -110,6 +111,71 @@ def test_episodes_reach_the_writer_in_batches_on_the_injected_clock(store: Store
     assert store.sessions.frames(s.id) == [
         f'{{"type":"episode","index":{i},"cost":{100.0 / i},"gains":{{"Kp":[[{float(i)}]]}},'
         '"t":[0.0],"y":[[0.0]],"u":[[0.0]]}' for i in range(1, 8)]
+    m.shutdown()
+
+
+def test_a_flush_falling_due_is_handed_to_the_writer_at_once(store: Store,
+                                                              clock: FakeClock) -> None:
+    m = manager(store, clock, writer_batch=WRITER_BATCH_SECONDS)
+    run = FakeRun(episodes=5, gated=True)
+    s = m.submit(run, owner="alice")
+    run.step(2)
+    wait_for(lambda: run.waiting == 3)
+    m._writer.submit(lambda: None).result()
+    assert s.hub.n_frames == 1 and columns(store, s.id)[2] == 0  # frame 2 held, none committed
+    clock.advance(FLUSH_SECONDS / 2)  # a batch's time, not a flush's: frames 2 and 3 go
+    run.step()
+    wait_for(lambda: s.hub.n_frames == 3)
+    assert columns(store, s.id)[2] == 0
+    clock.advance(FLUSH_SECONDS)
+    run.step()  # the fourth makes a flush due: committed and published with its frame
+    wait_for(lambda: columns(store, s.id)[2] == 4)
+    wait_for(lambda: s.hub.n_frames == 4)
+    run.step()
+    assert s.ended.wait(30)
+    assert columns(store, s.id)[2] == 5
+    assert len(store.sessions.frames(s.id)) == 5
+    m.shutdown()
+
+
+def test_a_read_as_the_episodes_end_waits_for_the_end(store: Store, clock: FakeClock,
+                                                      monkeypatch: pytest.MonkeyPatch) -> None:
+    monkeypatch.setattr(sessions_module, "FINISH_WAIT_SECONDS", 30.0)
+    m = manager(store, clock)
+    hold = threading.Event()
+    run = FakeRun(episodes=2, hold_outcome=hold)
+    s = m.submit(run, owner="alice")
+    assert run.in_outcome.wait(30)  # the episodes are over; the comparison is being made
+    live = m.view(s.id)  # a view of the live session does not wait
+    assert live is not None and live.status == "running" and live.n_episodes == 2
+    got: list[Any] = []
+    reader = threading.Thread(target=lambda: got.append(m.ended_document(s.id)))
+    reader.start()
+    reader.join(0.2)
+    assert reader.is_alive()  # waiting (without the wait it returns None at once)
+    hold.set()  # the end comes while the read waits: it gets the ended document
+    reader.join(30)
+    assert got and got[0] is not None
+    head, body = got[0]
+    assert head.status == "max_episodes" and b'"comparison":{"pid":{"iae":[1.0]}}' in body
+    m.shutdown()
+
+
+def test_a_read_waits_a_bounded_time_and_not_for_a_boundary_measurement(
+        store: Store, clock: FakeClock, monkeypatch: pytest.MonkeyPatch) -> None:
+    monkeypatch.setattr(sessions_module, "FINISH_WAIT_SECONDS", 0.01)
+    m = manager(store, clock, max_running=2)
+    hold = threading.Event()
+    slow = FakeRun(episodes=1, hold_outcome=hold)
+    boundary = FakeRun(episodes=1, hold_outcome=hold, measure_boundary=True)
+    a, b = m.submit(slow, owner="alice"), m.submit(boundary, owner="bob")
+    assert slow.in_outcome.wait(30) and boundary.in_outcome.wait(30)
+    assert m.ended_document(a.id) is None  # still not ended after the wait: ask view()
+    assert m._finish_wait(a) == 0.01 and m._finish_wait(b) == 0.0
+    assert m.ended_document(b.id) is None
+    hold.set()
+    assert a.ended.wait(30) and b.ended.wait(30)
+    assert m.ended_document(a.id) is not None and m.ended_document(b.id) is not None
     m.shutdown()
 
 

@@ -6,10 +6,12 @@ whenever a place frees, the scheduler picks what starts next and the manager giv
 a :class:`concurrent.futures.ThreadPoolExecutor`. Numba kernels release the GIL, so the
 workers run in parallel and the event loop stays responsive.
 
-Each episode's frame is packed, kept and (when due) committed on one writer thread, while
-the session's worker runs the next episodes (handed over in batches, at most every
-:data:`WRITER_BATCH_SECONDS`); the worker waits for its writes before it records the
-session's end, so the end is still committed after every episode.
+Each episode's frame is packed and kept by the session's worker as the episode ends, so a
+reader sees it at once; the worker hands the frames to one writer thread in batches (at
+most every :data:`WRITER_BATCH_SECONDS`), which publishes them to the live stream and
+commits the buffered episodes when a flush is due. The worker waits for its writes before
+it commits the session's end together with the episodes still buffered, so the end is
+still committed after every episode.
 
 Locks: the manager's lock guards only in-memory structures and is never held across a
 database write (the event loop takes it, for ``/api/health`` and the stream). Each live
@@ -65,14 +67,20 @@ ENDED_DOCUMENT_BYTES = 16 * 2**20
 #: kept (about a millisecond) before it reads the store itself.
 ENDED_WAIT_SECONDS = 1.0
 
-#: A worker hands its episodes to the writer thread at most this often: the first at once,
-#: later ones in batches, and those still held when the episodes end together with the end.
-#: Woken for every episode, the writer and the worker took turns at the interpreter lock
-#: and the CPU 52 times in a 30 ms catamaran session. In batches, in-process sessions
-#: timed alternately with and without took 27 against 34 ms, and 35 against 40 ms, in two
-#: runs (through a server, where the event loop takes its own turns, 3–8 % less). An
-#: episode that takes longer than this is handed over at once; a short one waits for at
-#: most the next episode.
+#: A read of a session whose episodes are over (its comparison is being made and its end
+#: committed: about 3 ms for a catamaran session) waits at most this long for that end,
+#: rather than answer with a document that is replaced a moment later: a polling client
+#: then sees the end with this read instead of its next one.
+FINISH_WAIT_SECONDS = 0.1
+
+#: A worker hands its episodes' frames to the writer thread at most this often: the first
+#: at once, later ones in batches, and those still held when the episodes end together
+#: with the end. Woken for every episode, the writer and the worker took turns at the
+#: interpreter lock and the CPU 52 times in a 30 ms catamaran session. In batches,
+#: in-process sessions timed alternately with and without took 27 against 34 ms, and 35
+#: against 40 ms, in two runs (through a server, where the event loop takes its own turns,
+#: 3–8 % less). An episode that takes longer than this is handed over at once; a short one
+#: waits for at most the next episode. A flush that falls due is handed over at once.
 WRITER_BATCH_SECONDS = 0.005
 
 
@@ -80,6 +88,7 @@ class SessionRunLike(Protocol):
     """What the manager needs of :func:`pidlab.core.jobs.prepare_session`'s result."""
 
     request: dict[str, Any]
+    measure_boundary: bool  # its end measures the η boundary (seconds of work)
 
     def __iter__(self) -> Any: ...
     def stop(self) -> None: ...
@@ -146,8 +155,10 @@ class LiveSession:
 
     ``lock`` guards ``state``, ``buffer`` and ``closed``. ``closed`` means its end is
     recorded or it was deleted: nothing more is written for it; ``ended`` is set once its
-    end is announced and its finished document kept. ``stop_reason`` says why it is being
-    stopped when it is not its owner stopping it (a shutdown). ``setup`` is the summary's
+    end is announced and its finished document kept. ``finishing`` is set by its worker
+    when its episodes are over (its comparison and end come next). ``stop_reason`` says
+    why it is being stopped when it is not its owner stopping it (a shutdown). ``setup``
+    is the summary's
     part the store wrote at creation (:func:`~pidlab.service.store.sessions.split_summary`),
     encoded (``None``: its keys would clash with the document's own, see
     :func:`finished_document`).
@@ -162,6 +173,7 @@ class LiveSession:
     lock: threading.Lock = field(default_factory=threading.Lock)
     ended: threading.Event = field(default_factory=threading.Event)
     closed: bool = False
+    finishing: bool = False
     stop_reason: str | None = None
 
     @property
@@ -310,11 +322,13 @@ class SessionManager:
         s = self.active(session_id)
         if s is not None:
             with s.lock:
-                if not s.closed:
-                    return None
-            # ended a moment ago: its document is being kept (:meth:`_finish`); reading and
-            # encoding it from the store meanwhile would do the same work twice, at once
-            s.ended.wait(ENDED_WAIT_SECONDS)
+                closed = s.closed
+            if closed:
+                # ended a moment ago: its document is being kept (:meth:`_finish`); reading
+                # and encoding it from the store meanwhile would do the same work twice
+                s.ended.wait(ENDED_WAIT_SECONDS)
+            elif not (s.finishing and s.ended.wait(self._finish_wait(s))):
+                return None  # live: :meth:`view` has it
         head = self.store.sessions.head(session_id)
         if head is None or not SessionStatus(head.status).terminal:
             return None
@@ -330,6 +344,12 @@ class SessionManager:
         with self._lock:
             self._keep(session_id, head.updated_at, body)
         return head, body
+
+    @staticmethod
+    def _finish_wait(s: LiveSession) -> float:
+        """How long a read waits for the end of ``s``, whose episodes are over: not at all
+        when its end measures the stability boundary (that takes seconds)."""
+        return 0.0 if s.run.measure_boundary else FINISH_WAIT_SECONDS
 
     def _keep(self, session_id: str, updated_at: float, body: bytes) -> None:
         """Keep an ended document, least recently read out first (caller holds the lock)."""
@@ -493,29 +513,32 @@ class SessionManager:
                 return
             s.state = SessionState(SessionStatus.RUNNING, None, self._clock.time())
         writes = _Writes(self._writer)
-        batch: list[tuple[Any, dict[str, Any]]] = []
+        frames: list[PackedFrame] = []
         handed = -math.inf
         try:
             writes.add(self._save_running, s)
             for record in s.run:
-                batch.append((record, s.run.summary()))
+                kept = self._keep_episode(s, record, s.run.summary())
+                if kept is None:  # deleted meanwhile: the run stops after this episode
+                    continue
+                frames.append(kept[0])
                 now = self._clock.monotonic()
-                if now - handed >= self._writer_batch:
-                    writes.add(self._record, s, batch)
-                    batch, handed = [], now
-            if batch:
-                writes.add(self._record, s, batch)
-                batch = []
-            writes.add(self._flush_pending, s)  # overlaps the comparison computed next
+                if kept[1] or now - handed >= self._writer_batch:
+                    writes.add(self._publish, s, frames, kept[1])
+                    frames, handed = [], now
+            if frames:
+                writes.add(self._publish, s, frames, False)
+                frames = []
+            s.finishing = True
             status, reason = SessionStatus(s.run.status), s.run.reason
             summary = s.run.outcome()
-            writes.wait()
+            writes.wait()  # the end, committed next, follows every episode and frame
         except Exception as exc:
-            if batch:  # the episodes run so far are kept, as with any failure
+            if frames:  # the episodes run so far are kept, as with any failure
                 try:
-                    writes.add(self._record, s, batch)
+                    writes.add(self._publish, s, frames, False)
                 except Exception:  # deliberate: the first error is the one reported
-                    log.debug("session %s: its last episodes were not written", s.id[:8],
+                    log.debug("session %s: its last frames were not published", s.id[:8],
                               exc_info=True)
             writes.wait_quietly()  # nothing of this session is written after its end
             log.exception("session %s failed", s.id[:8])
@@ -530,6 +553,27 @@ class SessionManager:
             trajectory = None
         self._finish(s, status, reason, summary, trajectory)
 
+    def _keep_episode(self, s: LiveSession, record: Any, summary: dict[str, Any]
+                      ) -> tuple[PackedFrame, bool] | None:
+        """Pack an episode's frame and keep the episode (and the summary after it) in the
+        session's buffer, on its worker: readers see it at once. Returns the frame and
+        whether a flush is due; ``None`` if the session was deleted meanwhile (its run is
+        told to stop).
+
+        On the worker rather than the writer thread: packing is Python (about 40 µs an
+        episode) that holds the interpreter lock, and the worker, taking the lock back
+        after each episode, waited for it there (in-process catamaran sessions alternated
+        both ways, with the end's commit folded in, 16.3 against 17.7 ms).
+        """
+        episode = record.to_dict()
+        frame = PackedFrame(record.to_frame())
+        with s.lock:
+            if s.closed:
+                s.run.stop()
+                return None
+            s.state.updated_at = self._clock.time()
+            return frame, s.buffer.add(episode, frame.blob, summary)
+
     # -- on the writer thread --------------------------------------------------------
     def _save_running(self, s: LiveSession) -> None:
         with s.lock:
@@ -537,36 +581,20 @@ class SessionManager:
                 self.store.sessions.save(s.id, updated_at=s.state.updated_at,
                                          status=SessionStatus.RUNNING)
 
-    def _record(self, s: LiveSession, batch: list[tuple[Any, dict[str, Any]]]) -> None:
-        """For each (episode, summary after it): pack its frame, keep it, commit when due;
-        then publish the batch's frames (one wake-up of each reader for all of them)."""
-        frames: list[PackedFrame] = []
+    def _publish(self, s: LiveSession, frames: list[PackedFrame], flush: bool) -> None:
+        """Commit the buffered episodes if a flush was due (and still is), then publish
+        ``frames`` to the live stream (one wake-up of each reader for all of them)."""
         committed = None
         try:
-            for record, summary in batch:
-                episode = record.to_dict()
-                frame = PackedFrame(record.to_frame())
+            if flush:
                 with s.lock:
-                    if s.closed:
-                        s.run.stop()
-                        return
-                    s.state.updated_at = self._clock.time()
-                    if s.buffer.add(episode, frame.blob, summary):
+                    if not s.closed and s.buffer.due():
                         self._flush(s)
                     committed = s.buffer.n_committed
-                frames.append(frame)
-        finally:  # what was kept is published, even when a later episode failed
+        finally:  # what was kept is published, even when the commit failed
             s.hub.publish(*frames)
             if committed is not None:
                 s.hub.persisted(committed)
-
-    def _flush_pending(self, s: LiveSession) -> None:
-        """The episodes are over (the status changes next): commit what is buffered."""
-        with s.lock:
-            if not s.closed and s.buffer.n_committed < len(s.buffer.episodes):
-                self._flush(s)
-            committed = s.buffer.n_committed
-        s.hub.persisted(committed)
 
     def _flush(self, s: LiveSession) -> None:
         """Commit the buffered episodes and the progress (caller holds ``s.lock``)."""
