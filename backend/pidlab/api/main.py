@@ -20,7 +20,7 @@ from starlette.staticfiles import StaticFiles
 from starlette.types import Scope
 
 import pidlab
-from pidlab.api import errors
+from pidlab.api import errors, gzipped
 from pidlab.api.assets import Asset
 from pidlab.api.deps import CoreRunner
 from pidlab.api.middleware import Gate, GateMiddleware
@@ -145,8 +145,10 @@ def create_app(settings: Settings | None = None) -> FastAPI:
     errors.install(app)
     app.add_middleware(GateMiddleware, gate=gate)
     # level 1: a finished session's 55 KB document packs to 20.2 KB in 0.5 ms, against
-    # 18.4 KB in 1.8 ms at level 6; on a lab's network the CPU is the scarcer of the two
-    app.add_middleware(GZipMiddleware, minimum_size=1024, compresslevel=1)
+    # 18.4 KB in 1.8 ms at level 6; on a lab's network the CPU is the scarcer of the two.
+    # Ended session documents come compressed already (pidlab.api.gzipped), as it would.
+    app.add_middleware(GZipMiddleware, minimum_size=gzipped.MINIMUM_SIZE,
+                       compresslevel=gzipped.LEVEL)
     for module in (health, plants, probes, simulations, boundary, convergence, sessions, stream,
                    access, analysis, vendor, presets, classroom):
         app.include_router(module.router)

@@ -69,5 +69,11 @@ def joined(document: bytes, fields: dict[str, Any]) -> bytes:
     the bytes ``dumps({**doc, **fields})`` gives when no key of ``fields`` is in ``doc``."""
     if not fields:
         return document
-    tail = dumps(fields)
-    return document[:-1] + (b"," if document != b"{}" else b"") + tail[1:]
+    return document[:-1] + joined_tail(document, fields)
+
+
+def joined_tail(document: bytes, fields: dict[str, Any]) -> bytes:
+    """What :func:`joined` puts after ``document[:-1]`` (its closing brace, at least)."""
+    if not fields:
+        return document[-1:]
+    return (b"," if document != b"{}" else b"") + dumps(fields)[1:]

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import csv
 import io
+from dataclasses import dataclass
 from typing import Annotated, Any, Literal
 
 from fastapi import APIRouter, Query, Request
@@ -11,7 +12,8 @@ from starlette.concurrency import run_in_threadpool
 from starlette.responses import Response
 
 from pidlab.api.deps import CoreDep, CredentialsDep, IdentityDep, ManagerDep
-from pidlab.api.present import iso, joined, owner_names, service_fields, session_document
+from pidlab.api.gzipped import MINIMUM_SIZE, HeadCache, accepts_gzip
+from pidlab.api.present import iso, joined_tail, owner_names, service_fields, session_document
 from pidlab.api.problems import Conflict, Forbidden, NotFound
 from pidlab.api.responses import JSONResponse, RawJSONResponse, download
 from pidlab.api.routes.access import clean_name
@@ -54,9 +56,23 @@ def hidden_from(identity: Identity, owner: str, private_sessions: bool) -> bool:
     return private_sessions and owner != identity.id and not identity.instructor
 
 
-def _document(manager: SessionManager, credentials: Credentials, identity: Identity,
-              session_id: str, private_sessions: bool = False) -> bytes | None:
-    """The encoded session document (``None``: no such session, or hidden from ``identity``).
+@dataclass(frozen=True)
+class _EndedDocument:
+    """An ended session's document for one reader: the encoded core (the same for every
+    reader of this ``version``), and the reader's ``tail`` that follows ``core[:-1]``."""
+
+    version: tuple[str, float]  # (id, updated_at)
+    core: bytes
+    tail: bytes
+
+    def body(self) -> bytes:
+        return self.core[:-1] + self.tail
+
+
+def _found(manager: SessionManager, credentials: Credentials, identity: Identity,
+           session_id: str, private_sessions: bool = False) -> bytes | _EndedDocument | None:
+    """The session document for ``identity``: encoded, or for an ended session in two
+    parts; ``None``: no such session, or hidden from ``identity``.
 
     An ended session's core document comes encoded from the manager's cache; the fields
     that depend on who asks, or that change (the names), are added to it each time.
@@ -69,13 +85,39 @@ def _document(manager: SessionManager, credentials: Credentials, identity: Ident
         fields = service_fields(head.owner, head.created_at, head.updated_at, None, identity,
                                 _owner(manager.store, credentials, head.owner))
         fields["name"] = manager.store.sessions.name(session_id)
-        return joined(core, fields)
+        return _EndedDocument((session_id, head.updated_at), core, joined_tail(core, fields))
     view = manager.view(session_id)
     if view is None or hidden_from(identity, view.owner, private_sessions):
         return None
     doc = session_document(view, identity, _owner(manager.store, credentials, view.owner))
     doc["name"] = manager.store.sessions.name(session_id)
     return dumps(doc)
+
+
+def _document(manager: SessionManager, credentials: Credentials, identity: Identity,
+              session_id: str, private_sessions: bool = False) -> bytes | None:
+    """The encoded session document (``None``: no such session, or hidden from ``identity``)."""
+    found = _found(manager, credentials, identity, session_id, private_sessions)
+    return found.body() if isinstance(found, _EndedDocument) else found
+
+
+#: Ended documents' compressed heads (:mod:`pidlab.api.gzipped`), by version.
+_COMPRESSED = HeadCache()
+
+
+def _document_response(manager: SessionManager, credentials: Credentials, identity: Identity,
+                       session_id: str, private_sessions: bool, gzip: bool) -> Response | None:
+    """:func:`_document` as a response; an ended one already gzipped when the reader takes
+    gzip (its head compressed once for every reader; ``GZipMiddleware`` leaves it be)."""
+    found = _found(manager, credentials, identity, session_id, private_sessions)
+    if found is None:
+        return None
+    if not isinstance(found, _EndedDocument):
+        return RawJSONResponse(found)
+    if not gzip or len(found.core) < MINIMUM_SIZE:
+        return RawJSONResponse(found.body())
+    body = _COMPRESSED.get(found.version, found.core[:-1]).finish(found.tail)
+    return RawJSONResponse(body, headers={"Content-Encoding": "gzip", "Vary": "Accept-Encoding"})
 
 
 @router.post("", status_code=201, response_model=SessionCreated,
@@ -152,11 +194,11 @@ async def list_sessions(
 async def get_session(session_id: str, request: Request, manager: ManagerDep,
                       credentials: CredentialsDep, identity: IdentityDep) -> Response:
     """The session document: episodes so far, best gains, convergence, comparison."""
-    found = await run_in_threadpool(_document, manager, credentials, identity, session_id,
-                                    private(request))
+    found = await run_in_threadpool(_document_response, manager, credentials, identity,
+                                    session_id, private(request), accepts_gzip(request.headers))
     if found is None:
         raise NotFound(_NO_SUCH)
-    return RawJSONResponse(found)
+    return found
 
 
 @router.patch("/{session_id}", response_model=SessionDocument,

@@ -1,0 +1,82 @@
+"""Ended session documents served gzipped from a head compressed once (``api/gzipped.py``).
+
+The reference is Python's own ``gzip``/``zlib`` decompression, and the same document read
+uncompressed from the real server.
+"""
+
+from __future__ import annotations
+
+import gzip
+import json
+import os
+import zlib
+
+import httpx
+import pytest
+
+from pidlab.api.gzipped import CompressedHead, HeadCache
+
+from .support import LiveServer, wait_until_done
+
+
+@pytest.mark.parametrize("tail_size", [0, 1, 200, 65535, 65536, 200_000])
+def test_a_compressed_head_and_a_stored_tail_are_one_gzip_stream(tail_size: int) -> None:
+    head = b'{"episodes":[' + b"1.25," * 20_000 + os.urandom(3000)
+    tail = os.urandom(tail_size)
+    stream = CompressedHead(head).finish(tail)
+    assert gzip.decompress(stream) == head + tail
+    d = zlib.decompressobj(16 + zlib.MAX_WBITS)  # one member, nothing after its trailer
+    assert d.decompress(stream) == head + tail and d.eof and d.unused_data == b""
+    assert len(stream) < len(head) // 2 + tail_size + 100  # the head is compressed
+
+
+def test_the_cache_keeps_heads_within_its_budget() -> None:
+    heads = [os.urandom(2000) for _ in range(9)]  # random: each compresses to one size
+    size = CompressedHead(heads[0]).nbytes
+    cache = HeadCache(budget=8 * size)  # room for eight (none may take over an eighth)
+    first = cache.get("a", heads[0])
+    assert cache.get("a", b"ignored: the key's head is kept") is first
+    kept = [cache.get(i, h) for i, h in enumerate(heads[1:8])]
+    assert cache.get("a", heads[0]) is first  # eight fit
+    cache.get(8, heads[8])  # the ninth pushes out the least recently used: key 0
+    assert cache.get("a", heads[0]) is first and cache.get(1, heads[2]) is kept[1]
+    assert cache.get(0, heads[1]) is not kept[0]
+    assert gzip.decompress(cache.get("a", heads[0]).finish(b"}")) == heads[0] + b"}"
+    too_big = HeadCache(budget=8 * size - 8)  # an eighth is less than one head: none kept
+    assert too_big.get("b", heads[0]) is not too_big.get("b", heads[0])
+
+
+def _raw(client: httpx.Client, path: str, encoding: str) -> tuple[httpx.Headers, bytes]:
+    """The response's headers and its body as sent (not decoded)."""
+    r = client.send(client.build_request("GET", path, headers={"Accept-Encoding": encoding}),
+                    stream=True)
+    body = b"".join(r.iter_raw())
+    r.close()
+    assert r.status_code == 200
+    return r.headers, body
+
+
+def test_an_ended_session_is_served_gzipped_to_each_reader(server: LiveServer) -> None:
+    owner, other = server.client(), server.client()
+    sid = owner.post("/api/sessions", json={"plant": "catamaran", "max_episodes": 5}).json()["id"]
+    wait_until_done(owner, sid)
+    path = f"/api/sessions/{sid}"
+    headers, plain = _raw(owner, path, "identity")
+    assert "content-encoding" not in headers
+    for _ in range(2):  # the second read uses the kept head
+        headers, zipped = _raw(owner, path, "gzip")
+        assert headers["content-encoding"] == "gzip"
+        assert "accept-encoding" in headers["vary"].lower()
+        assert int(headers["content-length"]) == len(zipped)
+        assert len(zipped) < len(plain) // 2
+        assert gzip.decompress(zipped) == plain
+    # another reader: the same head, their own fields after it
+    mine = json.loads(plain)
+    theirs = json.loads(gzip.decompress(_raw(other, path, "gzip")[1]))
+    assert mine["mine"] is True and theirs["mine"] is False
+    assert {k: v for k, v in theirs.items() if k != "mine"} == \
+        {k: v for k, v in mine.items() if k != "mine"}
+    # renaming changes the tail only; the head (same version) is reused
+    assert owner.patch(path, json={"name": "run A"}).status_code == 200
+    assert json.loads(gzip.decompress(_raw(owner, path, "gzip")[1]))["name"] == "run A"
+    assert owner.get(path).json() == {**mine, "name": "run A"}  # httpx decodes it itself
