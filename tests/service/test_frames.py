@@ -164,3 +164,44 @@ def test_a_packed_frame_is_encoded_once_for_many_readers(episode_frames) -> None
         assert loads(texts[0])["index"] == episode_frames[1]["index"]
 
     run_loop(main)
+
+
+def _records(body: dict) -> list:
+    return list(jobs.prepare_session(body, sample_gains=True))
+
+
+@pytest.mark.parametrize("body", [
+    {"plant": "catamaran", "max_episodes": 14},  # the first ten keep per-sample gains
+    {"plant": "quadruple-tank", "max_episodes": 3},
+    {"plant": "catamaran", "max_episodes": 2, "scenario": {"duration": 2.0, "control_start": 0.5}},  # < 300 samples
+])
+def test_an_episode_packed_by_the_compiled_loop_is_the_general_packing(body) -> None:
+    from pidlab.service.store.frames import pack_episode
+
+    records = _records(body)
+    assert any("sample_gains" in r.to_frame() for r in records)
+    for record in records:
+        assert record.trajectory.frame_block(300) is not None  # the compiled way was taken
+        fast, general = pack_episode(record), PackedFrame(record.to_frame())
+        assert fast.blob == general.blob
+        assert fast.text == general.text and fast.live == general.live
+        assert pack_episode(record).live == general.live  # the live text made first, too
+
+
+def test_an_episode_the_compiled_loop_cannot_pack_goes_the_general_way() -> None:
+    from pidlab.service.store.frames import pack_episode
+
+    record = _records({"plant": "catamaran", "max_episodes": 1})[0]
+    traj = record.trajectory
+    big = traj.sample_gains.copy()
+    big[0, 0, 0, 0] = 1e300  # past single precision: the frame keeps these gains in double
+    record.trajectory = type(traj)(**{**traj.__dict__, "sample_gains": big})
+    assert record.trajectory.frame_block(300) is None
+    assert pack_episode(record).blob == pack(record.to_frame())
+    assert unpack(pack_episode(record).blob)["sample_gains"]["Kp"].dtype == np.float64
+    y = traj.y.copy()
+    y[5, 0] = np.nan
+    record.trajectory = type(traj)(**{**traj.__dict__, "y": y})
+    assert record.trajectory.frame_block(300) is None
+    with pytest.raises(NonFiniteError):
+        pack_episode(record)

@@ -4,14 +4,14 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 from functools import lru_cache
-from typing import Any
+from typing import Any, NamedTuple
 
 import numpy as np
 
 from pidlab.core import engine
 from pidlab.core.controllers import Controller, Gains
 from pidlab.core.engine import EpisodeStatus
-from pidlab.core.engine.display import display_samples, single_precision
+from pidlab.core.engine.display import display_samples, frame_block, single_precision
 from pidlab.core.errors import ParameterError
 from pidlab.core.plants.base import Plant
 from pidlab.core.scenario import Scenario
@@ -56,6 +56,20 @@ class LearningLaw:
     taps: tuple[np.ndarray, np.ndarray] | None = None
 
 
+class FrameBlock(NamedTuple):
+    """:meth:`Trajectory.to_dict` at display resolution and :meth:`Trajectory.gains_at`, as
+    the bytes of their arrays, one after another (:meth:`Trajectory.frame_block`)."""
+
+    data: np.ndarray  #: uint8: t (m,) float64; y (m, q), u (m, p), then gains float32
+    m: int
+    q: int
+    p: int
+    gains: bool  #: K_P, K_I, K_D (m, p, q) follow the inputs
+
+
+_NO_GAINS = np.zeros((3, 0, 0))
+
+
 @dataclass
 class Trajectory:
     """One episode's result.
@@ -97,6 +111,28 @@ class Trajectory:
         single, finite = single_precision(g)
         out = single if finite else g
         return {"Kp": out[0], "Ki": out[1], "Kd": out[2]}
+
+    def frame_block(self, max_points: int) -> FrameBlock | None:
+        """The arrays of ``to_dict(max_points)`` and ``gains_at(max_points)`` as one block of
+        bytes, made by one compiled loop (``engine.display.frame_block``); ``None`` when that
+        loop does not apply (signals not the engine's writable float64 ones) or its arrays
+        are not all finite in single precision: ask those two methods then."""
+        signals = (self.t, self.y, self.u)
+        if not all(a.dtype == np.float64 and a.flags.writeable for a in signals):
+            return None
+        n = self.t.shape[0]
+        idx = display_index(n, max_points)
+        g = self.sample_gains
+        with_gains = (g is not None and self.sample_points == max_points and not self.diverged
+                      and g.shape[1] == idx.shape[0])
+        gains = (np.ascontiguousarray(g).reshape(3, idx.shape[0], -1)
+                 if g is not None and with_gains else _NO_GAINS)
+        data, finite, single = frame_block(np.ascontiguousarray(self.t),
+                                           np.ascontiguousarray(self.y),
+                                           np.ascontiguousarray(self.u), idx, gains, with_gains)
+        if not (finite and single):
+            return None
+        return FrameBlock(data, idx.shape[0], self.y.shape[1], self.u.shape[1], with_gains)
 
     def to_dict(self, max_points: int | None = None) -> dict[str, Any]:
         """``{"t", "y", "u"}``: full resolution, or for display (``max_points`` given)

@@ -42,7 +42,7 @@ from pidlab.service.limits import LimitExceeded
 from pidlab.service.scheduler import LIGHT_COST, FairScheduler, Ticket
 from pidlab.service.settings import Settings
 from pidlab.service.store import SessionRow, Store, new_id
-from pidlab.service.store.frames import PackedFrame
+from pidlab.service.store.frames import PackedFrame, pack_episode
 from pidlab.service.store.sessions import SessionSummary, progress_text, split_summary
 
 log = logging.getLogger("pidlab.sessions")
@@ -566,7 +566,7 @@ class SessionManager:
         both ways, with the end's commit folded in, 16.3 against 17.7 ms).
         """
         episode = record.to_dict()
-        frame = PackedFrame(record.to_frame())
+        frame = pack_episode(record)
         with s.lock:
             if s.closed:
                 s.run.stop()

@@ -22,7 +22,8 @@ from typing import Any
 import numpy as np
 
 from pidlab.core.engine.display import all_finite
-from pidlab.core.learning import SAMPLE_GAINS
+from pidlab.core.learning import FRAME_POINTS, SAMPLE_GAINS
+from pidlab.core.simulate import Trajectory
 from pidlab.encoding import NonFiniteError, dumps, loads
 
 MAGIC = b"PLF1"
@@ -50,6 +51,29 @@ def pack(values: dict[str, Any]) -> bytes:
     skeleton = dumps(strip(values))  # refuses a non-finite number outside the arrays
     return b"".join([MAGIC, len(skeleton).to_bytes(4, "little"), skeleton,
                      *(a.tobytes() for a in arrays)])
+
+
+_F8, _F4 = np.dtype(np.float64).str, np.dtype(np.float32).str
+
+
+def pack_episode(record: Any, max_points: int = FRAME_POINTS) -> PackedFrame:
+    """``PackedFrame(record.to_frame(max_points))``, the same bytes, its arrays packed by one
+    compiled loop (:meth:`~pidlab.core.simulate.Trajectory.frame_block`) when the record is
+    the engine's (``record.trajectory``) and they are finite: 10–17 µs a frame instead of
+    26–63. Anything else takes the general way."""
+    trajectory = getattr(record, "trajectory", None)
+    block = trajectory.frame_block(max_points) if isinstance(trajectory, Trajectory) else None
+    if block is None:
+        return PackedFrame(record.to_frame(max_points))
+    m, q, p = block.m, block.q, block.p
+    skeleton = {"type": "episode", **record.to_dict(), "t": {_ARRAY: [_F8, [m]]},
+                "y": {_ARRAY: [_F4, [m, q]]}, "u": {_ARRAY: [_F4, [m, p]]}}
+    if block.gains:
+        spec = {_ARRAY: [_F4, [m, p, q]]}
+        skeleton[SAMPLE_GAINS] = {"Kp": spec, "Ki": spec, "Kd": spec}
+    text = dumps(skeleton)  # refuses a non-finite number outside the arrays
+    return PackedFrame.of_blob(b"".join([MAGIC, len(text).to_bytes(4, "little"), text,
+                                         block.data.tobytes()]))
 
 
 def unpack(blob: bytes) -> dict[str, Any]:
@@ -105,17 +129,33 @@ class PackedFrame:
 
     def __init__(self, values: dict[str, Any]) -> None:
         self.blob = pack(values)
-        self._values = values
+        self._values: dict[str, Any] | None = values
         self._text: str | None = None
         self._live: str | None = None
         self._lock = threading.Lock()
+
+    @classmethod
+    def of_blob(cls, blob: bytes) -> PackedFrame:
+        """A frame packed already (:func:`pack_episode`); its values are unpacked from
+        ``blob`` when a text is first made (the same arrays, so the same text)."""
+        frame = cls.__new__(cls)
+        frame.blob = blob
+        frame._values = None
+        frame._text = frame._live = None
+        frame._lock = threading.Lock()
+        return frame
+
+    def _frame(self) -> dict[str, Any]:
+        if self._values is None:
+            self._values = unpack(self.blob)
+        return self._values
 
     @property
     def text(self) -> str:
         if self._text is None:
             with self._lock:
                 if self._text is None:
-                    self._text = dumps(self._values).decode()
+                    self._text = dumps(self._frame()).decode()
         return self._text
 
     @property
@@ -123,10 +163,11 @@ class PackedFrame:
         if self._live is None:
             with self._lock:
                 if self._live is None:
-                    if SAMPLE_GAINS not in self._values:
-                        self._live = self._text or dumps(self._values).decode()
+                    values = self._frame()
+                    if SAMPLE_GAINS not in values:
+                        self._live = self._text or dumps(values).decode()
                         self._text = self._live
                     else:  # the last key (``to_frame``): the rest encodes to the text's head
-                        self._live = dumps({k: v for k, v in self._values.items()
+                        self._live = dumps({k: v for k, v in values.items()
                                             if k != SAMPLE_GAINS}).decode()
         return self._live
