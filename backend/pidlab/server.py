@@ -113,7 +113,7 @@ def uvicorn_config(settings: Settings, app: Any = None, log_level: str = "info")
     if app is None:
         from pidlab.api.main import create_app
 
-        app = create_app(settings)
+        app = create_app(settings, freeze=True)  # a process of its own
     return uvicorn.Config(
         app, host=settings.host, port=settings.port, log_level=log_level,
         http=protocol_class(settings),

@@ -81,3 +81,21 @@ def test_settings_from_env(tmp_path) -> None:  # type: ignore[no-untyped-def]
         Settings.from_env({"PIDLAB_MAX_RUNNING": "two"})
     with pytest.raises(ValueError, match="PIDLAB_RATE"):
         Settings.from_env({"PIDLAB_RATE": "nan"})
+
+
+@pytest.mark.parametrize("freeze", [True, False])
+def test_the_served_app_freezes_what_its_warm_up_loaded(freeze: bool) -> None:
+    """``pidlab serve``'s warm-up ends with ``gc.freeze()`` (in a fresh interpreter: a test
+    process must not freeze its own objects); an app made for another process does not."""
+    import os
+    import subprocess
+    import sys
+    from pathlib import Path
+
+    backend = str(Path(__file__).resolve().parents[2] / "backend")
+    code = (f"import gc; from pidlab.api import main; main._warm_up({freeze!r}); "
+            "print(gc.get_freeze_count())")
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
+                         env={**os.environ, "PYTHONPATH": backend}, timeout=300, check=True)
+    count = int(out.stdout.split()[-1])
+    assert (count > 10_000) if freeze else count == 0

@@ -173,7 +173,8 @@ def _records(body: dict) -> list:
 @pytest.mark.parametrize("body", [
     {"plant": "catamaran", "max_episodes": 14},  # the first ten keep per-sample gains
     {"plant": "quadruple-tank", "max_episodes": 3},
-    {"plant": "catamaran", "max_episodes": 2, "scenario": {"duration": 2.0, "control_start": 0.5}},  # < 300 samples
+    {"plant": "catamaran", "max_episodes": 2,  # fewer samples than the display's 300
+     "scenario": {"duration": 2.0, "control_start": 0.5}},
 ])
 def test_an_episode_packed_by_the_compiled_loop_is_the_general_packing(body) -> None:
     from pidlab.service.store.frames import pack_episode

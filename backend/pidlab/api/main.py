@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import gc
 import logging
 import os
 import threading
@@ -88,15 +89,28 @@ class FrontendFiles(StaticFiles):
         return Response(body, status_code=response.status_code, headers={**headers, **how})
 
 
-def _warm_up() -> None:
+def _warm_up(freeze: bool) -> None:
     try:
         jobs.warmup()
     except Exception:  # deliberate barrier: a failed warm-up only costs the first user some seconds
         log.exception("engine warm-up failed")
+    if freeze:
+        # What is loaded by now (modules, numba's compiled engine, the app) lives as long
+        # as the server: moved out of the cyclic collector's sight, its full collections
+        # no longer walk it. A server had stopped every thread (event loop included) for
+        # 122 ms about once in 60 catamaran sessions, walking some 256 000 such objects;
+        # after this, none came in 60 sessions.
+        gc.collect()
+        gc.freeze()
 
 
-def create_app(settings: Settings | None = None) -> FastAPI:
-    """The pidlab application; ``settings`` default to the ``PIDLAB_*`` environment."""
+def create_app(settings: Settings | None = None, *, freeze: bool = False) -> FastAPI:
+    """The pidlab application; ``settings`` default to the ``PIDLAB_*`` environment.
+
+    ``freeze``: once the engine is warm, keep what is loaded out of the garbage
+    collector's full collections (``gc.freeze``): for a server process of its own, which
+    ``pidlab serve`` is; not for an app inside a process that goes on to do other things.
+    """
     settings = settings or Settings.from_env()
     lock = DataDirLock(settings.data_dir).acquire()  # raises DataDirLocked: one server per dir
     try:
@@ -118,7 +132,8 @@ def create_app(settings: Settings | None = None) -> FastAPI:
 
     @asynccontextmanager
     async def lifespan(app: FastAPI) -> AsyncIterator[None]:
-        threading.Thread(target=_warm_up, name="pidlab-warmup", daemon=True).start()
+        threading.Thread(target=_warm_up, args=(freeze,), name="pidlab-warmup",
+                         daemon=True).start()
         yield
         await run_in_threadpool(manager.shutdown)
         await run_in_threadpool(sweeps.shutdown, app)
