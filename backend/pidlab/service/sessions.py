@@ -158,10 +158,9 @@ class LiveSession:
     end is announced and its finished document kept. ``finishing`` is set by its worker
     when its episodes are over (its comparison and end come next). ``stop_reason`` says
     why it is being stopped when it is not its owner stopping it (a shutdown). ``setup``
-    is the summary's
-    part the store wrote at creation (:func:`~pidlab.service.store.sessions.split_summary`),
-    encoded (``None``: its keys would clash with the document's own, see
-    :func:`finished_document`).
+    is the summary's part the store wrote at creation
+    (:func:`~pidlab.service.store.sessions.split_summary`), encoded (``None``: its keys
+    would clash with the document's own, see :func:`finished_document`).
     """
 
     info: SessionInfo
@@ -560,10 +559,11 @@ class SessionManager:
         whether a flush is due; ``None`` if the session was deleted meanwhile (its run is
         told to stop).
 
-        On the worker rather than the writer thread: packing is Python (about 40 µs an
-        episode) that holds the interpreter lock, and the worker, taking the lock back
-        after each episode, waited for it there (in-process catamaran sessions alternated
-        both ways, with the end's commit folded in, 16.3 against 17.7 ms).
+        On the worker rather than the writer thread: packing holds the interpreter lock
+        (13–20 µs an episode with :func:`~pidlab.service.store.frames.pack_episode`, 25–70
+        µs before it), and the worker, taking the lock back after each episode, waited for
+        it there (in-process catamaran sessions alternated both ways, with the end's
+        commit folded in: 16.3 against 17.7 ms).
         """
         episode = record.to_dict()
         frame = pack_episode(record)
