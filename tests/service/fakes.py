@@ -38,7 +38,7 @@ class FakeRecord:
     def to_dict(self) -> dict[str, Any]:
         return {"index": self.index, "cost": self.cost, "gains": {"Kp": [[float(self.index)]]}}
 
-    def to_frame(self) -> dict[str, Any]:
+    def to_frame(self, max_points: int = 300) -> dict[str, Any]:  # as EpisodeRecord's
         return {"type": "episode", **self.to_dict(), "t": [0.0], "y": [[0.0]], "u": [[0.0]]}
 
 
