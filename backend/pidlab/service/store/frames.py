@@ -15,6 +15,7 @@ earlier versions are read as they are.
 
 from __future__ import annotations
 
+import math
 import threading
 from functools import lru_cache
 from typing import Any
@@ -89,7 +90,7 @@ def unpack(blob: bytes) -> dict[str, Any]:
             spec = value.get(_ARRAY)
             if spec is not None and len(value) == 1:
                 dtype, shape = np.dtype(spec[0]), tuple(spec[1])
-                count = int(np.prod(shape, dtype=np.int64))
+                count = math.prod(shape)
                 array = np.frombuffer(blob, dtype, count, offset).reshape(shape)
                 offset += count * dtype.itemsize
                 return array
