@@ -185,6 +185,11 @@ def test_an_episode_packed_by_the_compiled_loop_is_the_general_packing(body) -> 
         assert record.trajectory.frame_block(300) is not None  # the compiled way was taken
         fast, general = pack_episode(record), PackedFrame(record.to_frame())
         assert fast.blob == general.blob
+        made, unpacked = fast._frame(), unpack(fast.blob)  # its values, made without unpack
+        assert list(made) == list(unpacked)
+        for key in ("t", "y", "u"):
+            assert made[key].dtype == unpacked[key].dtype
+            np.testing.assert_array_equal(made[key], unpacked[key])
         assert fast.text == general.text and fast.live == general.live
         assert pack_episode(record).live == general.live  # the live text made first, too
 

@@ -17,14 +17,15 @@ from __future__ import annotations
 
 import math
 import threading
-from functools import lru_cache
+from collections.abc import Callable
+from functools import lru_cache, partial
 from typing import Any
 
 import numpy as np
 
 from pidlab.core.engine.display import all_finite
 from pidlab.core.learning import FRAME_POINTS, SAMPLE_GAINS
-from pidlab.core.simulate import Trajectory
+from pidlab.core.simulate import FrameBlock, Trajectory
 from pidlab.encoding import NonFiniteError, dumps, loads
 
 MAGIC = b"PLF1"
@@ -67,14 +68,31 @@ def pack_episode(record: Any, max_points: int = FRAME_POINTS) -> PackedFrame:
     if block is None:
         return PackedFrame(record.to_frame(max_points))
     m, q, p = block.m, block.q, block.p
-    skeleton = {"type": "episode", **record.to_dict(), "t": {_ARRAY: [_F8, [m]]},
-                "y": {_ARRAY: [_F4, [m, q]]}, "u": {_ARRAY: [_F4, [m, p]]}}
+    head = {"type": "episode", **record.to_dict()}
+    skeleton = {**head, "t": {_ARRAY: [_F8, [m]]}, "y": {_ARRAY: [_F4, [m, q]]},
+                "u": {_ARRAY: [_F4, [m, p]]}}
     if block.gains:
         spec = {_ARRAY: [_F4, [m, p, q]]}
         skeleton[SAMPLE_GAINS] = {"Kp": spec, "Ki": spec, "Kd": spec}
     text = dumps(skeleton)  # refuses a non-finite number outside the arrays
-    return PackedFrame.of_blob(b"".join([MAGIC, len(text).to_bytes(4, "little"), text,
-                                         block.data.tobytes()]))
+    blob = b"".join([MAGIC, len(text).to_bytes(4, "little"), text, block.data.tobytes()])
+    return PackedFrame.of_blob(blob, partial(_block_values, blob, 8 + len(text), head, block))
+
+
+def _block_values(blob: bytes, at: int, head: dict[str, Any], block: FrameBlock
+                  ) -> dict[str, Any]:
+    """:func:`unpack` of :func:`pack_episode`'s ``blob``, from what made it (no skeleton to
+    parse): the same values, read-only arrays on the blob's memory."""
+    m, q, p = block.m, block.q, block.p
+    values = {**head, "t": np.frombuffer(blob, np.float64, m, at)}
+    at += 8 * m
+    floats = np.frombuffer(blob, np.float32, m * (q + p + (3 * p * q if block.gains else 0)), at)
+    values["y"] = floats[:m * q].reshape(m, q)
+    values["u"] = floats[m * q:m * (q + p)].reshape(m, p)
+    if block.gains:
+        gains = floats[m * (q + p):].reshape(3, m, p, q)
+        values[SAMPLE_GAINS] = {"Kp": gains[0], "Ki": gains[1], "Kd": gains[2]}
+    return values
 
 
 def unpack(blob: bytes) -> dict[str, Any]:
@@ -126,29 +144,34 @@ class PackedFrame:
     Thread-safe: each text is made under a lock, once.
     """
 
-    __slots__ = ("blob", "_values", "_text", "_live", "_lock")
+    __slots__ = ("blob", "_values", "_make", "_text", "_live", "_lock")
 
     def __init__(self, values: dict[str, Any]) -> None:
         self.blob = pack(values)
         self._values: dict[str, Any] | None = values
+        self._make: Callable[[], dict[str, Any]] | None = None
         self._text: str | None = None
         self._live: str | None = None
         self._lock = threading.Lock()
 
     @classmethod
-    def of_blob(cls, blob: bytes) -> PackedFrame:
-        """A frame packed already (:func:`pack_episode`); its values are unpacked from
-        ``blob`` when a text is first made (the same arrays, so the same text)."""
+    def of_blob(cls, blob: bytes, values: Callable[[], dict[str, Any]] | None = None
+                ) -> PackedFrame:
+        """A frame packed already (:func:`pack_episode`); when a text is first made, its
+        values come from ``values()`` (default: unpacked from ``blob``), the same arrays,
+        so the same text."""
         frame = cls.__new__(cls)
         frame.blob = blob
         frame._values = None
+        frame._make = values
         frame._text = frame._live = None
         frame._lock = threading.Lock()
         return frame
 
     def _frame(self) -> dict[str, Any]:
         if self._values is None:
-            self._values = unpack(self.blob)
+            self._values = self._make() if self._make is not None else unpack(self.blob)
+            self._make = None
         return self._values
 
     @property
