@@ -10,7 +10,7 @@ from typing import Any
 
 import pytest
 
-from pidlab.service.hub import Hub, StreamLimit, SubscriberDropped
+from pidlab.service.hub import Draining, Hub, StreamLimit, SubscriberDropped
 
 
 def run_loop(main: Callable[[], Coroutine[Any, Any, None]]) -> None:
@@ -140,5 +140,56 @@ def test_frames_published_together_arrive_in_order_with_one_wake_up_each() -> No
         assert hub.n_frames == 3
         with pytest.raises(SubscriberDropped):
             await small.next()
+
+    run_loop(main)
+
+
+def test_an_end_watcher_wakes_once_at_the_end_and_not_for_frames() -> None:
+    """A read waiting for a session's end (``?wait=``) is woken by the end only: frames
+    published meanwhile make no call on its loop; one forgotten before the end never wakes."""
+    async def main() -> None:
+        hub = Hub()
+        watcher, forgotten = hub.watch_end(), hub.watch_end()
+        hub.unsubscribe(forgotten)
+        loop = asyncio.get_running_loop()
+        calls = []
+        original = loop.call_soon_threadsafe
+
+        def counting(callback, *args):  # type: ignore[no-untyped-def]
+            calls.append(callback)
+            return original(callback, *args)
+
+        loop.call_soon_threadsafe = counting  # type: ignore[method-assign]
+        try:
+            worker = threading.Thread(target=lambda: [hub.publish(f"f{i}") for i in range(20)])
+            worker.start()
+            worker.join()
+            assert calls == [] and not watcher.wakeup.is_set()
+            closing = threading.Thread(target=hub.close, args=("end",))
+            closing.start()
+            closing.join()
+        finally:
+            loop.call_soon_threadsafe = original  # type: ignore[method-assign]
+        await asyncio.wait_for(watcher.wakeup.wait(), 10)
+        assert calls == [watcher.wakeup.set]  # one call, for the one still watching
+        assert not forgotten.wakeup.is_set()
+        assert hub.watch_end().wakeup.is_set()  # after the end: set at once
+
+    run_loop(main)
+
+
+def test_draining_wakes_whoever_waits_now_or_later() -> None:
+    async def main() -> None:
+        draining = Draining()
+        waiting, gone = asyncio.Event(), asyncio.Event()
+        draining.add(waiting)
+        draining.add(gone)
+        draining.discard(gone)
+        assert not waiting.is_set()
+        draining.start()
+        assert waiting.is_set() and not gone.is_set()
+        late = asyncio.Event()
+        draining.add(late)  # the shutdown has started: set at once
+        assert late.is_set()
 
     run_loop(main)

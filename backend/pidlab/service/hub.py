@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import asyncio
+import contextlib
 import threading
 from collections import deque
 from typing import Protocol
@@ -136,6 +137,7 @@ class Hub:
         self._frames: list[Frame] = []
         self._n_stored = 0
         self._subscribers: set[Subscriber] = set()
+        self._end_watchers: set[Watcher] = set()  # woken by the end only
         self._end: str | None = None
 
     @property
@@ -174,6 +176,17 @@ class Hub:
                 self._subscribers.add(watcher)  # type: ignore[arg-type]  # same two callbacks
         return watcher
 
+    def watch_end(self) -> Watcher:
+        """A :class:`Watcher` on the running loop woken once, by the end, not by each frame
+        (already set if the session has ended; forget it with ``unsubscribe``)."""
+        watcher = Watcher(asyncio.get_running_loop())
+        with self._lock:
+            if self._end is None:
+                self._end_watchers.add(watcher)
+            else:
+                watcher.wakeup.set()
+        return watcher
+
     def snapshot(self, after: int, limit: int | None = None) -> tuple[int, list[str], str | None]:
         """(n_stored, the texts of the in-memory frames after position ``after`` (at most
         ``limit``), the end frame or None).
@@ -199,6 +212,8 @@ class Hub:
         """Forget a subscriber (idempotent)."""
         with self._lock:
             self._subscribers.discard(sub)
+            if isinstance(sub, Watcher):
+                self._end_watchers.discard(sub)
 
     def publish(self, *frames: Frame | str) -> None:
         """Hand frames to every subscriber, in order (thread-safe, never blocks on a reader).
@@ -229,6 +244,10 @@ class Hub:
             self._end = end_text
             self._schedule("_finish", end_text)
             self._subscribers.clear()
+            for watcher in self._end_watchers:
+                with contextlib.suppress(RuntimeError):  # that watcher's loop is closed
+                    watcher.loop.call_soon_threadsafe(watcher.wakeup.set)
+            self._end_watchers.clear()
 
     def _schedule(self, method: str, text: list[Frame] | str) -> None:
         dead = []
@@ -239,6 +258,34 @@ class Hub:
                 dead.append(sub)
         for sub in dead:
             self._subscribers.discard(sub)
+
+
+class Draining:
+    """The server is shutting down: every wake-up registered here is set, so the reads
+    waiting on them (``GET /api/sessions/{id}?wait=``) answer now instead of holding up the
+    shutdown, which waits for every request in flight. Used on the event loop only.
+    """
+
+    def __init__(self) -> None:
+        self.started = False
+        self._wakeups: set[asyncio.Event] = set()
+
+    def add(self, wakeup: asyncio.Event) -> None:
+        """Set ``wakeup`` when the shutdown starts (at once if it has)."""
+        if self.started:
+            wakeup.set()
+        else:
+            self._wakeups.add(wakeup)
+
+    def discard(self, wakeup: asyncio.Event) -> None:
+        self._wakeups.discard(wakeup)
+
+    def start(self) -> None:
+        """The shutdown starts: wake everyone registered, and everyone added later."""
+        self.started = True
+        for wakeup in self._wakeups:
+            wakeup.set()
+        self._wakeups.clear()
 
 
 class StreamLimit:
