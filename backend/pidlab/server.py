@@ -128,6 +128,22 @@ def uvicorn_config(settings: Settings, app: Any = None, log_level: str = "info")
     )
 
 
+class Server(uvicorn.Server):
+    """uvicorn's server, which first wakes the reads waiting for a session's end.
+
+    uvicorn's shutdown waits for every request in flight before the application's own
+    (which ends the sessions); a read waiting up to ``MAX_READ_WAIT`` seconds for a
+    session's end would hold it up that long. The app's
+    :class:`~pidlab.service.hub.Draining` makes them answer at once.
+    """
+
+    async def shutdown(self, sockets: list[Any] | None = None) -> None:
+        draining = getattr(getattr(self.config.app, "state", None), "draining", None)
+        if draining is not None:
+            draining.start()
+        await super().shutdown(sockets)
+
+
 def raise_open_files_limit(wanted: int) -> int:
     """Raise the soft RLIMIT_NOFILE towards ``wanted`` (never above the hard limit).
 
@@ -155,4 +171,4 @@ def serve(settings: Settings, log_level: str = "info") -> None:
     if files < settings.max_connections + SPARE_FILES:
         log.warning("only %d open files allowed: fewer connections than PIDLAB_MAX_CONNECTIONS=%d "
                     "can be served (raise `ulimit -n`)", files, settings.max_connections)
-    uvicorn.Server(config).run()
+    Server(config).run()

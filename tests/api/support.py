@@ -19,6 +19,7 @@ import uvicorn
 
 import pidlab
 from pidlab.api.main import create_app
+from pidlab.server import Server
 from pidlab.service.settings import Settings
 
 REPO = Path(__file__).resolve().parents[2]
@@ -95,7 +96,7 @@ class ThreadServer:
         self.app = create_app(settings)
         config = uvicorn.Config(self.app, host="127.0.0.1", port=0, log_level="warning",
                                 timeout_graceful_shutdown=10)
-        self.server = uvicorn.Server(config)
+        self.server = Server(config)  # as pidlab serve's
         self.thread = threading.Thread(target=self.server.run, name="uvicorn", daemon=True)
 
     def start(self) -> LiveServer:

@@ -44,7 +44,7 @@ from pidlab.api.routes import (
 )
 from pidlab.core import jobs
 from pidlab.service.datadir import DataDirLock
-from pidlab.service.hub import StreamLimit
+from pidlab.service.hub import Draining, StreamLimit
 from pidlab.service.identity import Credentials
 from pidlab.service.sessions import SessionManager
 from pidlab.service.settings import Settings
@@ -157,6 +157,7 @@ def create_app(settings: Settings | None = None, *, freeze: bool = False) -> Fas
     app.state.core = CoreRunner()
     app.state.streams = StreamLimit(settings.max_streams)
     app.state.address_streams = StreamLimit(settings.max_address_streams)
+    app.state.draining = Draining()  # started by pidlab.server.Server as it shuts down
     errors.install(app)
     app.add_middleware(GateMiddleware, gate=gate)
     # level 1: a finished session's 55 KB document packs to 20.2 KB in 0.5 ms, against

@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import asyncio
+import contextlib
 import csv
 import io
 from dataclasses import dataclass
@@ -25,9 +27,11 @@ from pidlab.api.schemas import (
     SessionPatch,
     SessionRequest,
 )
+from pidlab.contract.limits import MAX_READ_WAIT
 from pidlab.core import jobs
 from pidlab.core.status import SessionStatus
 from pidlab.encoding import dumps
+from pidlab.service.hub import Draining, StreamLimit
 from pidlab.service.identity import Credentials, Identity
 from pidlab.service.sessions import LiveSession, SessionManager, SessionView
 from pidlab.service.settings import Settings
@@ -191,14 +195,58 @@ async def list_sessions(
 
 
 @router.get("/{session_id}", response_model=SessionDocument, responses=_NOT_FOUND)
-async def get_session(session_id: str, request: Request, manager: ManagerDep,
-                      credentials: CredentialsDep, identity: IdentityDep) -> Response:
+async def get_session(
+    session_id: str,
+    request: Request,
+    manager: ManagerDep,
+    credentials: CredentialsDep,
+    identity: IdentityDep,
+    wait: Annotated[float, Query(
+        ge=0, le=MAX_READ_WAIT,
+        description="seconds to wait for a queued or running session to end before answering "
+                    "(it answers as soon as the session ends; 0: at once)")] = 0.0,
+) -> Response:
     """The session document: episodes so far, best gains, convergence, comparison."""
+    if wait > 0:
+        await _until_ended(request, manager, identity, session_id, wait)
     found = await run_in_threadpool(_document_response, manager, credentials, identity,
                                     session_id, private(request), accepts_gzip(request.headers))
     if found is None:
         raise NotFound(_NO_SUCH)
     return found
+
+
+async def _until_ended(request: Request, manager: SessionManager, identity: Identity,
+                       session_id: str, seconds: float) -> None:
+    """Wait, at most ``seconds``, for a live session to end: the ``wait`` of a read.
+
+    The wait holds no thread, only the connection, and counts as one of the caller's open
+    streams (and of its address's): past either limit, or for a session it may not see, it
+    does not wait. It ends early when the server shuts down
+    (:class:`~pidlab.service.hub.Draining`).
+    """
+    live = manager.active(session_id)
+    if live is None or hidden_from(identity, live.owner, private(request)):
+        return
+    streams: StreamLimit = request.app.state.streams
+    per_address: StreamLimit = request.app.state.address_streams
+    if not streams.open(identity.id):
+        return
+    try:
+        if not per_address.open(identity.address):
+            return
+        draining: Draining = request.app.state.draining
+        watcher = live.hub.watch_end()
+        draining.add(watcher.wakeup)
+        try:
+            with contextlib.suppress(asyncio.TimeoutError):  # not the builtin one before 3.11
+                await asyncio.wait_for(watcher.wakeup.wait(), seconds)
+        finally:
+            draining.discard(watcher.wakeup)
+            live.hub.unsubscribe(watcher)
+            per_address.close(identity.address)
+    finally:
+        streams.close(identity.id)
 
 
 @router.patch("/{session_id}", response_model=SessionDocument,
