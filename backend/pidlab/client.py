@@ -27,6 +27,8 @@ from typing import Any
 
 import httpx
 
+from pidlab.contract.limits import MAX_READ_WAIT
+
 ACCESS_HEADER = "X-Access-Code"
 ACTIVE = ("queued", "running")
 
@@ -162,6 +164,15 @@ def _ws_url(base: str, path: str) -> str:
     return "ws" + base.rstrip("/")[len("http"):] + path
 
 
+def _wait(path: str, left: float, timeout: float) -> dict[str, float]:
+    """The query of a read in :meth:`result` with ``left`` seconds to go: a session's read
+    waits on the server for its end (``?wait=``, well inside the client's own ``timeout``);
+    a sweep's or a robustness study's is polled."""
+    if not path.startswith("/api/sessions/") or left <= 0:
+        return {}
+    return {"wait": round(min(left, MAX_READ_WAIT, timeout / 2), 3)}
+
+
 def _headers(access_code: str | None) -> dict[str, str]:
     return {ACCESS_HEADER: access_code} if access_code else {}
 
@@ -259,15 +270,24 @@ class _Handle:
         return dict(self.client.get(self.path))
 
     def result(self, *, timeout: float = 600.0, poll: float = 0.2) -> dict[str, Any]:
-        """The document once it has ended (polling ``GET``)."""
+        """The document once it has ended.
+
+        A session's reads wait on the server for its end, so this returns as soon as it
+        ends; a read that answers sooner than ``poll`` seconds (a server without ``wait``,
+        or a grid job) is followed by a pause, so the server is asked at most every ``poll``
+        seconds.
+        """
         end = time.monotonic() + timeout
         while True:
-            doc = self.document()
+            asked = time.monotonic()
+            doc = dict(self.client.get(self.path, **_wait(self.path, end - asked,
+                                                           self.client.timeout)))
             if doc["status"] not in ACTIVE:
                 return doc
-            if time.monotonic() > end:
+            now = time.monotonic()
+            if now > end:
                 raise TimeoutError(f"{self.path} still {doc['status']} after {timeout} s")
-            time.sleep(poll)
+            time.sleep(max(0.0, min(poll - (now - asked), end - now)))
 
     def stop(self) -> dict[str, Any]:
         return dict(self.client.post(f"{self.path}/stop"))
@@ -386,14 +406,18 @@ class AsyncHandle:
         return dict(await self.client.get(self.path))
 
     async def result(self, *, timeout: float = 600.0, poll: float = 0.2) -> dict[str, Any]:
+        """The document once it has ended (as :meth:`SessionHandle.result`)."""
         end = time.monotonic() + timeout
         while True:
-            doc = await self.document()
+            asked = time.monotonic()
+            doc = dict(await self.client.get(self.path, **_wait(self.path, end - asked,
+                                                                 self.client.timeout)))
             if doc["status"] not in ACTIVE:
                 return doc
-            if time.monotonic() > end:
+            now = time.monotonic()
+            if now > end:
                 raise TimeoutError(f"{self.path} still {doc['status']} after {timeout} s")
-            await asyncio.sleep(poll)
+            await asyncio.sleep(max(0.0, min(poll - (now - asked), end - now)))
 
     async def stop(self) -> dict[str, Any]:
         return dict(await self.client.post(f"{self.path}/stop"))

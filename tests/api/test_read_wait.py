@@ -13,9 +13,10 @@ from typing import Any
 import httpx
 import pytest
 
+from pidlab.client import Client
 from pidlab.contract.limits import MAX_READ_WAIT
 
-from .support import LONG_SESSION, LiveServer, ServerProcess, deadline_loop
+from .support import ACTIVE, LONG_SESSION, LiveServer, ServerProcess, deadline_loop
 
 
 def _plant(n: int) -> dict[str, Any]:
@@ -104,6 +105,16 @@ def test_no_wait_for_a_session_one_may_not_see(serve: Callable[..., LiveServer])
     elapsed, response = timed_read(bob, "0" * 32, MAX_READ_WAIT)
     assert response.status_code == 404 and elapsed < MAX_READ_WAIT / 3
     assert alice.post(f"/api/sessions/{sid}/stop").status_code == 200
+
+
+def test_the_python_client_waits_for_the_end_instead_of_polling(server: LiveServer) -> None:
+    """``result()`` with a poll interval far longer than the session: it still returns as
+    soon as the session ends, because each read waits for the end."""
+    with Client(server.url) as client:
+        handle = client.session({"plant": "catamaran"})
+        with ThreadPoolExecutor(max_workers=1) as pool:
+            doc = pool.submit(handle.result, timeout=60, poll=3600).result(60)
+    assert doc["status"] not in ACTIVE and len(doc["episodes"]) == 52
 
 
 # -- against real `pidlab serve` processes ------------------------------------------------
