@@ -3,14 +3,18 @@
 Run: ``python bench/server.py [--repeats 7]``. Starts a server on a free loopback port with a
 throw-away data dir, runs one session and waits for the server's background engine
 warm-up to end (its CPU goes idle), then times ``POST /api/sessions {"plant": "catamaran"}`` until
-``GET /api/sessions/{id}`` reports it finished (median of ``--repeats``), times
+a read reports it finished (median of ``--repeats``), three ways: a read that waits for the
+end (``GET /api/sessions/{id}?wait=30``, as the Python client reads), polling ``GET`` every 5
+ms, and the session's WebSocket stream up to its ``end`` frame. A read's clock stops when its
+response has arrived: decoding the 55 kB document (about 1.4 ms of httpx's ``json()``) is the
+client's work, not the server's. It times
 ``bench/learning.py``'s ``numpy_reference_session()`` (the same learning written as a plain
 numpy loop) in the same run, and prints the ratio (goal: at least 20×). It also times the
 same session run in-process by the core alone (``jobs.prepare_session`` with the gains
 sampled for the stream, as the server prepares it → episodes → ``outcome()``: what the
 server's worker does minus the service) and prints server / core (issue 8's goal: at most
-2×). The server, stream and core sessions are timed in turn, one of each per round, so a
-drift in the machine's speed shows in all three alike. On Linux it also prints the CPU time
+2×). The server's sessions and the core's are timed in turn, one of each per round, so a
+drift in the machine's speed shows in all of them alike. On Linux it also prints the CPU time
 the server process spends per session beside the core's own, which a loaded machine
 disturbs less than the wall-clock times. Nothing is asserted.
 """
@@ -131,10 +135,25 @@ def time_session(client: httpx.Client, body: dict[str, object]) -> float:
     session_id = client.post("/api/sessions", json=body).json()["id"]
     deadline = start + 120
     while time.perf_counter() < deadline:
-        status = client.get(f"/api/sessions/{session_id}").json()["status"]
-        if status not in ("queued", "running"):
-            return time.perf_counter() - start
+        response = client.get(f"/api/sessions/{session_id}")
+        arrived = time.perf_counter()  # the client's own JSON decoding is not the server's
+        if response.json()["status"] not in ("queued", "running"):
+            return arrived - start
         time.sleep(0.005)
+    raise RuntimeError("session did not finish within 120 s")
+
+
+def time_session_waiting(client: httpx.Client, body: dict[str, object]) -> float:
+    """Seconds from POST until a read that waits for the end (``GET …?wait=30``, as
+    :meth:`pidlab.client.SessionHandle.result` reads) reports the session ended."""
+    start = time.perf_counter()
+    session_id = client.post("/api/sessions", json=body).json()["id"]
+    deadline = start + 120
+    while time.perf_counter() < deadline:
+        response = client.get(f"/api/sessions/{session_id}", params={"wait": 30})
+        arrived = time.perf_counter()
+        if response.json()["status"] not in ("queued", "running"):
+            return arrived - start
     raise RuntimeError("session did not finish within 120 s")
 
 
@@ -186,7 +205,7 @@ def main() -> None:
     if args.max_episodes is not None:
         body["max_episodes"] = args.max_episodes
     learning = load_learning_bench()
-    server_times, stream_times, core_times = [], [], []
+    server_times, waiting_times, stream_times, core_times = [], [], [], []
     server_cpu: float | None = 0.0
     own_cpu = 0.0
     with running_server(PIDLAB_RATE="1000") as server, httpx.Client(base_url=server.url) as client:
@@ -203,6 +222,7 @@ def main() -> None:
                 server_cpu += after - before
             else:
                 server_cpu = None
+            waiting_times.append(time_session_waiting(client, body))
             stream_times.append(time_session_stream(client, server.ws, body))
             own_start = time.process_time()
             core_times.append(time_core_session(body))
@@ -211,8 +231,10 @@ def main() -> None:
     t_server = statistics.median(server_times)
     t_core = statistics.median(core_times)
     t_stream = statistics.median(stream_times)
+    t_waiting = statistics.median(waiting_times)
     print(f"first session through the server (warm-up):          {warm * 1e3:8.1f} ms")
     print(f"server session, POST → finished (median of {args.repeats}):     {t_server * 1e3:8.1f} ms")
+    print(f"server session, POST → finished, read waiting (median):  {t_waiting * 1e3:8.1f} ms")
     print(f"server session, POST → end frame on the stream (median): {t_stream * 1e3:8.1f} ms")
     print(f"core alone, in-process (median of {args.repeats}):            {t_core * 1e3:8.1f} ms")
     if args.max_episodes is None:  # the numpy loop is the default 52-episode session
@@ -225,8 +247,9 @@ def main() -> None:
         print(f"plain numpy loop, 52 episodes (median of {len(numpy_times)}):        "
               f"{t_numpy * 1e3:8.1f} ms")
         print(f"ratio numpy / server: {t_numpy / t_server:.1f}x (goal >= 20x)")
-    print(f"ratio server / core:  {t_server / t_core:.2f}x polling GET every 5 ms, "
-          f"{t_stream / t_core:.2f}x by the stream (goal <= 2x)")
+    print(f"ratio server / core:  {t_waiting / t_core:.2f}x by a read waiting for the end, "
+          f"{t_server / t_core:.2f}x polling GET every 5 ms, {t_stream / t_core:.2f}x by the "
+          f"stream (goal <= 2x)")
     if server_cpu is not None:
         server_cpu /= args.repeats
         print(f"CPU per session: server process {server_cpu * 1e3:.1f} ms (polled), core "
