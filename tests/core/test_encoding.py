@@ -142,3 +142,18 @@ def test_a_part_whose_nulls_are_all_nones_encodes_as_orjson_does():
                                  "a": np.array([1.0, 2.0]), "w": ["text", None]}}
     assert loads(dumps(doc)) == json.loads(json.dumps(
         {**doc, "c": {**doc["c"], "a": [1.0, 2.0]}}))
+
+
+@pytest.mark.parametrize("bad", BAD, ids=["nan", "inf", "-inf"])
+@pytest.mark.parametrize("wrap", [
+    lambda x: [None, x],
+    lambda x: {"reason": None, "cost": x},
+    lambda x: {None: x},  # its key writes a "null", its value another
+    lambda x: ["null", x, None],
+    lambda x: (None, np.array([x])),
+], ids=["list", "dict", "none-key", "word", "tuple-array"])
+def test_a_document_with_one_null_more_than_its_nones_is_walked(wrap, bad):
+    """The whole document's nulls are counted against its Nones first: one more (the
+    NaN or infinity, written as null) and the number is still found."""
+    with pytest.raises(NonFiniteError):
+        dumps(wrap(bad))
