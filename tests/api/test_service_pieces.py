@@ -2,9 +2,13 @@
 
 from __future__ import annotations
 
+import base64
+import hashlib
+import hmac
+
 import pytest
 
-from pidlab.service.identity import ACCESS_COOKIE, INSTRUCTOR_COOKIE, Credentials
+from pidlab.service.identity import ACCESS_COOKIE, IDS_KEPT, INSTRUCTOR_COOKIE, Credentials
 from pidlab.service.limits import LimitExceeded, RateLimiter
 from pidlab.service.settings import Settings, default_data_dir
 
@@ -40,6 +44,26 @@ def test_identity_cookies_are_signed() -> None:
     assert creds.label(ident).startswith("guest-") and ident not in creds.label(ident)
     assert creds.is_authorized({}, None)  # no access code: open
     assert not creds.is_instructor({}, None)  # and nobody is instructor
+
+
+def test_kept_signatures_and_labels_are_the_hmacs_and_bounded() -> None:
+    """Signatures and labels of recently seen ids are kept, not trusted: a forged cookie
+    for a kept id is still refused, and each kept value is the HMAC made afresh."""
+    secret = b"k" * 32
+    creds = Credentials(secret, None, None)
+    ident, cookie = creds.new_identity()
+    for _ in range(3):
+        assert creds.parse_identity(cookie) == ident
+        assert creds.parse_identity(ident + "." + cookie.split(".")[1][::-1]) is None
+    mac = hmac.new(secret, b"id:" + ident.encode(), hashlib.sha256).digest()[:16]
+    assert cookie == f"{ident}.{base64.urlsafe_b64encode(mac).decode().rstrip('=')}"
+    label = hmac.new(secret, b"label:" + ident.encode(), hashlib.sha256).hexdigest()[:6]
+    assert creds.label(ident) == creds.label(ident) == f"guest-{label}"
+    for i in range(IDS_KEPT + 100):  # a student rotating forged ids
+        creds.parse_identity(f"{'x' * 20}{i}.forged")
+    info = creds._sign.cache_info()  # type: ignore[attr-defined]
+    assert info.currsize == IDS_KEPT
+    assert creds.parse_identity(cookie) == ident  # made again once pushed out
 
 
 def test_access_and_instructor_codes() -> None:

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import base64
+import functools
 import hashlib
 import hmac
 import re
@@ -22,6 +23,9 @@ Role = Literal["student", "instructor"]
 _ID_RE = re.compile(r"^[A-Za-z0-9_-]{16,64}$")
 #: The id of a caller that has no identity yet (before the access code, when one is set).
 NO_IDENTITY = ""
+#: Identity ids whose signature and label are kept, the most recently seen (a lab's students
+#: and then some; a student rotating forged ids only pushes out the oldest).
+IDS_KEPT = 4096
 
 
 @dataclass(frozen=True)
@@ -79,6 +83,11 @@ class Credentials:
         self._signers = {role: TimestampSigner(secret, salt=f"pidlab-access-{role}", clock=clock)
                          for role in ("student", "instructor")}
         self._revoked: dict[str, float] = {}  # nonce -> when its token would expire anyway
+        # every request of a student checks its cookie's signature and makes its label: two
+        # HMACs of the same id each time (7 % of the event loop's time in a profile of
+        # sessions read by waiting); the ids seen lately keep theirs
+        self._sign: Callable[[str], str] = functools.lru_cache(IDS_KEPT)(self._signature)
+        self._labels: Callable[[str], str] = functools.lru_cache(IDS_KEPT)(self._label)
 
     @property
     def access_required(self) -> bool:
@@ -91,7 +100,7 @@ class Credentials:
         return self._codes["instructor"] is not None
 
     # -- identity cookie ---------------------------------------------------
-    def _sign(self, value: str) -> str:
+    def _signature(self, value: str) -> str:
         mac = hmac.new(self._secret, b"id:" + value.encode(), hashlib.sha256).digest()[:16]
         return base64.urlsafe_b64encode(mac).decode().rstrip("=")
 
@@ -111,6 +120,9 @@ class Credentials:
 
     def label(self, ident: str) -> str:
         """A short public name for an identity that does not reveal it."""
+        return self._labels(ident)
+
+    def _label(self, ident: str) -> str:
         digest = hmac.new(self._secret, b"label:" + ident.encode(), hashlib.sha256).hexdigest()
         return f"guest-{digest[:6]}"
 
