@@ -91,6 +91,33 @@ def test_a_bad_wait_is_refused_naming_the_query_field(client: httpx.Client, wait
     response = client.get(f"/api/sessions/{sid}", params={"wait": wait})
     assert response.status_code == 422
     assert [e["loc"] for e in response.json()["detail"]] == [["query", "wait"]]
+    response = client.post("/api/sessions", json={"plant": "catamaran"}, params={"wait": wait})
+    assert response.status_code == 422
+    assert [e["loc"] for e in response.json()["detail"]] == [["query", "wait"]]
+
+
+def test_a_post_that_waits_answers_with_the_ended_document(server: LiveServer) -> None:
+    """``POST ?wait=``: one request runs a session to its end; the answer is its document,
+    the one a read gives, with the creation's 201."""
+    client = server.client()
+    response = client.post("/api/sessions", json={"plant": "catamaran"},
+                           params={"wait": MAX_READ_WAIT})
+    assert response.status_code == 201
+    doc = response.json()
+    assert doc["status"] == "max_episodes" and len(doc["episodes"]) == 52
+    assert client.get(f"/api/sessions/{doc['id']}").json() == doc
+
+
+def test_a_post_whose_wait_runs_out_answers_with_the_running_document(server: LiveServer
+                                                                      ) -> None:
+    client = server.client()
+    start = time.monotonic()
+    response = client.post("/api/sessions", json=HEAVY, params={"wait": 0.5})
+    elapsed = time.monotonic() - start
+    assert response.status_code == 201 and elapsed >= 0.45
+    doc = response.json()
+    assert doc["status"] in ("queued", "running") and "episodes" in doc and "request" in doc
+    assert client.post(f"/api/sessions/{doc['id']}/stop").json()["status"] == "stopped"
 
 
 def test_no_wait_for_a_session_one_may_not_see(serve: Callable[..., LiveServer]) -> None:

@@ -141,10 +141,32 @@ def _document_response(manager: SessionManager, credentials: Credentials, identi
 
 @router.post("", status_code=201, response_model=SessionCreated,
              responses={429: {"model": Problem, "description": "a session limit was reached"}})
-async def create_session(body: SessionRequest, manager: ManagerDep, identity: IdentityDep,
-                         core: CoreDep) -> Response:
-    """Start a learning session; it is queued and runs in the background."""
+async def create_session(
+    body: SessionRequest,
+    request: Request,
+    manager: ManagerDep,
+    identity: IdentityDep,
+    core: CoreDep,
+    credentials: CredentialsDep,
+    wait: Annotated[float, Query(
+        ge=0, le=MAX_READ_WAIT,
+        description="seconds to wait for the session to end; then the answer is its "
+                    "document, as GET /api/sessions/{id}?wait= gives it (0: at once, the "
+                    "id and status only)")] = 0.0,
+) -> Response:
+    """Start a learning session; it is queued and runs in the background. With ``wait``,
+    the answer is its document once it has ended (or when the wait runs out)."""
     active = await core(_prepare_and_submit, manager, body, identity.id)
+    if wait > 0:
+        await _until_ended(request, manager, identity, active.id, wait)
+        found = await run_in_threadpool(_document_response, manager, credentials, identity,
+                                        active.id, private(request),
+                                        accepts_gzip(request.headers))
+        if found is None:  # deleted meanwhile
+            return JSONResponse({"id": active.id, "status": SessionStatus.STOPPED.value},
+                                status_code=201)
+        found.status_code = 201
+        return found
     # the status it was created with; a short session may have ended by now already
     return JSONResponse({"id": active.id, "status": SessionStatus.QUEUED.value}, status_code=201)
 
