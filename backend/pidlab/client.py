@@ -4,6 +4,7 @@
 
     with Client("http://127.0.0.1:8000", access_code="...") as lab:
         probe = lab.probe({"plant": "catamaran"})
+        first = lab.run({"plant": "catamaran"})   # a session run to its end: its document
         run = lab.session({"plant": "catamaran", "jacobian": probe["jacobian"]})
         for frame in run.stream():          # EpisodeFrame ... then one EndFrame
             print(frame.index, frame.cost) if isinstance(frame, EpisodeFrame) else None
@@ -170,7 +171,13 @@ def _wait(path: str, left: float, timeout: float) -> dict[str, float]:
     a sweep's or a robustness study's is polled."""
     if not path.startswith("/api/sessions/") or left <= 0:
         return {}
-    return {"wait": round(min(left, MAX_READ_WAIT, timeout / 2), 3)}
+    return {"wait": _seconds(left, timeout)}
+
+
+def _seconds(left: float, timeout: float) -> float:
+    """How long to ask the server to wait, ``left`` seconds to go: at most its limit, and
+    half the client's read ``timeout``."""
+    return round(max(0.0, min(left, MAX_READ_WAIT, timeout / 2)), 3)
 
 
 def _headers(access_code: str | None) -> dict[str, str]:
@@ -217,6 +224,18 @@ class Client:
         """Start a learning session; the handle streams its episodes and gives its document."""
         created = self.post("/api/sessions", body)
         return SessionHandle(self, created["id"])
+
+    def run(self, body: dict[str, Any], *, timeout: float = 600.0) -> dict[str, Any]:
+        """Run a learning session to its end: its document.
+
+        One request when the session ends within the server's wait (``POST ?wait=``, at
+        most 30 s); then, or from a server without it, :meth:`SessionHandle.result`.
+        """
+        end = time.monotonic() + timeout
+        doc = dict(self.post("/api/sessions", body, wait=_seconds(timeout, self.timeout)))
+        if doc["status"] not in ACTIVE:
+            return doc
+        return SessionHandle(self, doc["id"]).result(timeout=max(0.0, end - time.monotonic()))
 
     def sweep_job(self, spec: dict[str, Any]) -> GridHandle:
         created = self.post("/api/sweeps", {k: v for k, v in spec.items() if k != "kind"})
@@ -357,6 +376,16 @@ class AsyncClient:
     async def session(self, body: dict[str, Any]) -> AsyncHandle:
         created = await self.post("/api/sessions", body)
         return AsyncHandle(self, f"/api/sessions/{created['id']}", created["id"])
+
+    async def run(self, body: dict[str, Any], *, timeout: float = 600.0) -> dict[str, Any]:
+        """Run a learning session to its end: its document (as :meth:`Client.run`)."""
+        end = time.monotonic() + timeout
+        doc = dict(await self.post("/api/sessions", body,
+                                   wait=_seconds(timeout, self.timeout)))
+        if doc["status"] not in ACTIVE:
+            return doc
+        handle = AsyncHandle(self, f"/api/sessions/{doc['id']}", doc["id"])
+        return await handle.result(timeout=max(0.0, end - time.monotonic()))
 
     async def sweep_job(self, spec: dict[str, Any]) -> AsyncHandle:
         created = await self.post("/api/sweeps", {k: v for k, v in spec.items() if k != "kind"})

@@ -3,6 +3,7 @@ servers (in a thread, and ``pidlab serve`` processes for the shutdown and the at
 
 from __future__ import annotations
 
+import asyncio
 import threading
 import time
 from collections.abc import Callable
@@ -13,7 +14,7 @@ from typing import Any
 import httpx
 import pytest
 
-from pidlab.client import Client
+from pidlab.client import AsyncClient, Client
 from pidlab.contract.limits import MAX_READ_WAIT
 
 from .support import ACTIVE, LONG_SESSION, LiveServer, ServerProcess, deadline_loop
@@ -142,6 +143,21 @@ def test_the_python_client_waits_for_the_end_instead_of_polling(server: LiveServ
         with ThreadPoolExecutor(max_workers=1) as pool:
             doc = pool.submit(handle.result, timeout=60, poll=3600).result(60)
     assert doc["status"] not in ACTIVE and len(doc["episodes"]) == 52
+
+
+def test_the_python_clients_run_gives_the_ended_document(server: LiveServer) -> None:
+    """``Client.run`` and ``AsyncClient.run``: the session's ended document."""
+    with Client(server.url) as client:
+        doc = client.run({"plant": "catamaran", "max_episodes": 5})
+    assert doc["status"] == "max_episodes" and len(doc["episodes"]) == 5
+
+    async def main() -> dict[str, Any]:
+        async with AsyncClient(server.url) as lab:
+            return await lab.run({"plant": "catamaran", "max_episodes": 4}, timeout=60)
+
+    with ThreadPoolExecutor(max_workers=1) as pool:  # a loop of its own (see tests/service)
+        doc = pool.submit(lambda: asyncio.run(main())).result(60)
+    assert doc["status"] == "max_episodes" and len(doc["episodes"]) == 4
 
 
 # -- against real `pidlab serve` processes ------------------------------------------------
