@@ -3,9 +3,10 @@
 Run: ``python bench/server.py [--repeats 7]``. Starts a server on a free loopback port with a
 throw-away data dir, runs one session and waits for the server's background engine
 warm-up to end (its CPU goes idle), then times ``POST /api/sessions {"plant": "catamaran"}`` until
-a read reports it finished (median of ``--repeats``), three ways: a read that waits for the
-end (``GET /api/sessions/{id}?wait=30``, as the Python client reads), polling ``GET`` every 5
-ms, and the session's WebSocket stream up to its ``end`` frame. A read's clock stops when its
+a read reports it finished (median of ``--repeats``), four ways: one ``POST ?wait=30`` that
+answers with the ended document (``Client.run``), then a ``GET ?wait=30`` after the POST
+(``SessionHandle.result``), polling ``GET`` every 5 ms, and the session's WebSocket stream
+up to its ``end`` frame. A read's clock stops when its
 response has arrived: decoding the 55 kB document (about 1.4 ms of httpx's ``json()``) is the
 client's work, not the server's. It times
 ``bench/learning.py``'s ``numpy_reference_session()`` (the same learning written as a plain
@@ -31,9 +32,10 @@ import subprocess
 import sys
 import tempfile
 import time
-from collections.abc import Iterator
+from collections.abc import Callable, Iterator
 from contextlib import contextmanager
 from dataclasses import dataclass
+from functools import partial
 from pathlib import Path
 from types import ModuleType
 
@@ -157,6 +159,16 @@ def time_session_waiting(client: httpx.Client, body: dict[str, object]) -> float
     raise RuntimeError("session did not finish within 120 s")
 
 
+def time_session_started_waiting(client: httpx.Client, body: dict[str, object]) -> float:
+    """Seconds from a POST that waits for the end (``POST …?wait=30``) to its answer."""
+    start = time.perf_counter()
+    response = client.post("/api/sessions", json=body, params={"wait": 30})
+    arrived = time.perf_counter()
+    if response.json()["status"] in ("queued", "running"):
+        raise RuntimeError("session did not finish within its wait")
+    return arrived - start
+
+
 def time_session_stream(client: httpx.Client, ws_base: str, body: dict[str, object]) -> float:
     """Seconds from POST until the session's stream delivers its ``end`` frame (no polling)."""
     from websockets.sync.client import connect
@@ -205,38 +217,48 @@ def main() -> None:
     if args.max_episodes is not None:
         body["max_episodes"] = args.max_episodes
     learning = load_learning_bench()
-    server_times, waiting_times, stream_times, core_times = [], [], [], []
-    server_cpu: float | None = 0.0
-    own_cpu = 0.0
     with running_server(PIDLAB_RATE="1000") as server, httpx.Client(base_url=server.url) as client:
+        ways: dict[str, Callable[[], float]] = {
+            "one POST that waits (Client.run)": partial(time_session_started_waiting, client, body),
+            "POST, then a GET that waits": partial(time_session_waiting, client, body),
+            "POST, then a GET every 5 ms": partial(time_session, client, body),
+            "POST, then the stream's end frame": partial(time_session_stream, client, server.ws,
+                                                         body),
+        }
+        times: dict[str, list[float]] = {way: [] for way in ways}
+        cpu: dict[str, float | None] = dict.fromkeys(ways, 0.0)
+        core_times: list[float] = []
+        own_cpu = 0.0
         warm = time_session(client, body)  # first one: kernel load, probe, caches
         time_core_session(body)  # warm-up: kernel load in this process
         wait_idle(server.proc.pid)  # the server's engine warm-up for the other plants
         # interleaved, one of each per round: this machine's speed drifts (a session's core
         # time doubles for minutes at a stretch), so each ratio compares the same stretches
         for _ in range(args.repeats):
-            before = process_cpu(server.proc.pid)
-            server_times.append(time_session(client, body))
-            after = process_cpu(server.proc.pid)
-            if server_cpu is not None and before is not None and after is not None:
-                server_cpu += after - before
-            else:
-                server_cpu = None
-            waiting_times.append(time_session_waiting(client, body))
-            stream_times.append(time_session_stream(client, server.ws, body))
+            for way, timed in ways.items():
+                before = process_cpu(server.proc.pid)
+                times[way].append(timed())
+                after = process_cpu(server.proc.pid)
+                used = cpu[way]
+                if used is None or before is None or after is None:
+                    cpu[way] = None  # not Linux
+                else:
+                    cpu[way] = used + after - before
             own_start = time.process_time()
             core_times.append(time_core_session(body))
             own_cpu += time.process_time() - own_start
     own_cpu /= args.repeats
-    t_server = statistics.median(server_times)
     t_core = statistics.median(core_times)
-    t_stream = statistics.median(stream_times)
-    t_waiting = statistics.median(waiting_times)
-    print(f"first session through the server (warm-up):          {warm * 1e3:8.1f} ms")
-    print(f"server session, POST → finished (median of {args.repeats}):     {t_server * 1e3:8.1f} ms")
-    print(f"server session, POST → finished, read waiting (median):  {t_waiting * 1e3:8.1f} ms")
-    print(f"server session, POST → end frame on the stream (median): {t_stream * 1e3:8.1f} ms")
-    print(f"core alone, in-process (median of {args.repeats}):            {t_core * 1e3:8.1f} ms")
+    print(f"first session through the server (warm-up): {warm * 1e3:8.1f} ms")
+    print(f"core alone, in-process (median of {args.repeats}):   {t_core * 1e3:8.1f} ms, "
+          f"CPU {own_cpu * 1e3:.1f} ms")
+    print(f"server session, POST → finished (median of {args.repeats}), server / core "
+          "(goal <= 2x), and the server process's CPU per session:")
+    for way, values in times.items():
+        t = statistics.median(values)
+        used = cpu[way]
+        cpu_text = "" if used is None else f"   CPU {used / args.repeats * 1e3:5.1f} ms"
+        print(f"  {way:36s} {t * 1e3:7.1f} ms  {t / t_core:5.2f}x{cpu_text}")
     if args.max_episodes is None:  # the numpy loop is the default 52-episode session
         numpy_times = []
         for _ in range(max(3, args.repeats // 2)):
@@ -244,16 +266,10 @@ def main() -> None:
             learning.numpy_reference_session()
             numpy_times.append(time.perf_counter() - start)
         t_numpy = statistics.median(numpy_times)
-        print(f"plain numpy loop, 52 episodes (median of {len(numpy_times)}):        "
+        t_server = statistics.median(times["POST, then a GET every 5 ms"])
+        print(f"plain numpy loop, 52 episodes (median of {len(numpy_times)}): "
               f"{t_numpy * 1e3:8.1f} ms")
-        print(f"ratio numpy / server: {t_numpy / t_server:.1f}x (goal >= 20x)")
-    print(f"ratio server / core:  {t_waiting / t_core:.2f}x by a read waiting for the end, "
-          f"{t_server / t_core:.2f}x polling GET every 5 ms, {t_stream / t_core:.2f}x by the "
-          f"stream (goal <= 2x)")
-    if server_cpu is not None:
-        server_cpu /= args.repeats
-        print(f"CPU per session: server process {server_cpu * 1e3:.1f} ms (polled), core "
-              f"{own_cpu * 1e3:.1f} ms; ratio {server_cpu / own_cpu:.2f}x")
+        print(f"ratio numpy / server (polled): {t_numpy / t_server:.1f}x (goal >= 20x)")
 
 
 if __name__ == "__main__":
