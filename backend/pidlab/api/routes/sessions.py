@@ -46,6 +46,12 @@ MAX_LISTED = 1000
 _NOT_FOUND: dict[int | str, dict[str, Any]] = {404: {"model": Problem}}
 _NO_SUCH = "no session with this id"
 
+#: ``?wait=``: how long a request may wait for a queued or running session to end.
+Wait = Annotated[float, Query(
+    ge=0, le=MAX_READ_WAIT,
+    description="seconds to wait for a queued or running session to end before answering; "
+                "the answer comes as soon as it ends (0: at once)")]
+
 
 def _owner(store: Store, credentials: Credentials, owner: str) -> str:
     return owner_names(store, credentials, [owner])[owner]
@@ -148,14 +154,11 @@ async def create_session(
     identity: IdentityDep,
     core: CoreDep,
     credentials: CredentialsDep,
-    wait: Annotated[float, Query(
-        ge=0, le=MAX_READ_WAIT,
-        description="seconds to wait for the session to end; then the answer is its "
-                    "document, as GET /api/sessions/{id}?wait= gives it (0: at once, the "
-                    "id and status only)")] = 0.0,
+    wait: Wait = 0.0,
 ) -> Response:
     """Start a learning session; it is queued and runs in the background. With ``wait``,
-    the answer is its document once it has ended (or when the wait runs out)."""
+    the answer is its document once it has ended (or when the wait runs out), as
+    ``GET /api/sessions/{id}?wait=`` gives it; without, its id and status."""
     active = await core(_prepare_and_submit, manager, body, identity.id)
     if wait > 0:
         await _until_ended(request, manager, identity, active.id, wait)
@@ -238,10 +241,7 @@ async def get_session(
     manager: ManagerDep,
     credentials: CredentialsDep,
     identity: IdentityDep,
-    wait: Annotated[float, Query(
-        ge=0, le=MAX_READ_WAIT,
-        description="seconds to wait for a queued or running session to end before answering "
-                    "(it answers as soon as the session ends; 0: at once)")] = 0.0,
+    wait: Wait = 0.0,
 ) -> Response:
     """The session document: episodes so far, best gains, convergence, comparison."""
     if wait > 0:
