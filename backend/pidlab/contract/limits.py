@@ -38,8 +38,9 @@ MAX_ID = 64
 MAX_PARAMS = 20
 #: Longest text value of a plant parameter.
 MAX_TEXT = 1000
-#: Longest a read of a session may wait for its end (``GET /api/sessions/{id}?wait=``), in
-#: seconds: well under a client's usual read timeout (the Python client's is 60 s).
+#: Longest a request may wait for a session's end (``?wait=`` of ``GET /api/sessions/{id}``
+#: and ``POST /api/sessions``), in seconds: well under a client's usual read timeout (the
+#: Python client's is 60 s).
 MAX_READ_WAIT = 30.0
 
 # -- grid jobs (sweeps and robustness studies, issue 11) ------------------------------

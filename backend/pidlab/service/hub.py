@@ -261,9 +261,10 @@ class Hub:
 
 
 class Draining:
-    """The server is shutting down: every wake-up registered here is set, so the reads
-    waiting on them (``GET /api/sessions/{id}?wait=``) answer now instead of holding up the
-    shutdown, which waits for every request in flight. Used on the event loop only.
+    """The server is shutting down: every wake-up registered here is set, so the requests
+    waiting on them (``?wait=`` of a session's ``GET`` or ``POST``) answer now instead of
+    holding up the shutdown, which waits for every request in flight. Used on the event
+    loop only.
     """
 
     def __init__(self) -> None:
