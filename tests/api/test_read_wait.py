@@ -173,7 +173,7 @@ def test_a_waiting_read_does_not_hold_up_the_shutdown(
         running(client, sid)
         with ThreadPoolExecutor(max_workers=1) as pool:
             waiting = pool.submit(timed_read, client, sid, MAX_READ_WAIT)
-            time.sleep(0.5)  # the read is waiting
+            time.sleep(1.0)  # the read is in, and waiting
             start = time.monotonic()
             assert server.terminate() in (0, -15)
             shutdown = time.monotonic() - start
