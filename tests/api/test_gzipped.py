@@ -46,23 +46,6 @@ def test_the_cache_keeps_heads_within_its_budget() -> None:
     assert too_big.get("b", heads[0]) is not too_big.get("b", heads[0])
 
 
-def test_a_head_prepared_as_a_session_ends_is_kept_for_its_first_reader() -> None:
-    """``prepare_ended`` (the manager's ``on_ended``) compresses an ended document's head
-    while its end is committed; its keeping call (once the end is stored) puts it under
-    the document's version, as a reader's own compression would have been; a small
-    document is left to itself."""
-    from pidlab.api.routes import sessions as routes
-    core = json.dumps({"status": "max_episodes", "t": list(range(3000))}).encode()
-    keep = routes.prepare_ended("prepared-test", 12.5, core)
-    keep()  # the end is stored
-    found = routes._COMPRESSED.get(("prepared-test", 12.5), b"not compressed again")
-    assert gzip.decompress(found.finish(b',"mine":true}')) == core[:-1] + b',"mine":true}'
-    assert found.finish(b"}") == CompressedHead(core[:-1]).finish(b"}")
-    small = routes.prepare_ended("small-test", 1.0, b'{"a":1}')
-    small()
-    assert gzip.decompress(routes._COMPRESSED.get(("small-test", 1.0), b"x").finish(b"")) == b"x"
-
-
 def _raw(client: httpx.Client, path: str, encoding: str) -> tuple[httpx.Headers, bytes]:
     """The response's headers and its body as sent (not decoded)."""
     r = client.send(client.build_request("GET", path, headers={"Accept-Encoding": encoding}),

@@ -14,13 +14,7 @@ from pidlab.core.errors import ParameterError
 from pidlab.service import sessions as sessions_module
 from pidlab.service.buffer import FLUSH_SECONDS
 from pidlab.service.limits import LimitExceeded
-from pidlab.service.sessions import (
-    REASON_STOPPED_QUEUED,
-    REASON_UNSTORABLE,
-    WRITER_BATCH_SECONDS,
-    OnEnded,
-    SessionManager,
-)
+from pidlab.service.sessions import REASON_STOPPED_QUEUED, WRITER_BATCH_SECONDS, SessionManager
 from pidlab.service.settings import Settings
 from pidlab.service.store import Store
 
@@ -40,13 +34,13 @@ def clock() -> FakeClock:
 
 
 def manager(store: Store, clock: FakeClock, writer_batch: float = 0.0,
-            on_ended: OnEnded | None = None, **settings: Any) -> SessionManager:
+            **settings: Any) -> SessionManager:
     """A manager on ``clock``; by default every episode goes to the writer at once (the
     fake clock stands still while a fake episode runs, so a batch would wait for the end)."""
     values: dict[str, Any] = {"data_dir": store.path.parent, "max_running": 1}
     values.update(settings)
     return SessionManager(store, Settings(**values), clock=clock, light_cost=1000.0,
-                          writer_batch=writer_batch, on_ended=on_ended)
+                          writer_batch=writer_batch)
 
 
 def columns(store: Store, sid: str) -> tuple[str, str, int]:
@@ -228,61 +222,6 @@ def test_a_sessions_document_is_kept_as_it_ends(store: Store, clock: FakeClock) 
     assert fresh is not None and fresh[1] == kept and fresh[1] is not kept
     assert b'"status":"max_episodes"' in kept and kept.count(b'"index":') == 3
     assert b'"comparison":{"pid":{"iae":[1.0]}}' in kept  # the final summary's progress
-    m.shutdown()
-
-
-class Preparations:
-    """An ``on_ended`` that records what it was given, and when its keeping call came."""
-
-    def __init__(self, store: Store) -> None:
-        self.store = store
-        self.prepared: list[tuple[str, float, bytes]] = []
-        self.kept: list[tuple[str, float, str | None]] = []
-
-    def __call__(self, session_id: str, updated_at: float, body: bytes) -> Any:
-        self.prepared.append((session_id, updated_at, body))
-
-        def keep() -> None:
-            head = self.store.sessions.head(session_id)
-            self.kept.append((session_id, updated_at, head.status if head else None))
-        return keep
-
-
-def test_on_ended_is_given_the_read_documents_bytes_and_keeps_once_stored(
-        store: Store, clock: FakeClock) -> None:
-    """What the API prepares for an ended session's readers (its gzipped head) is made
-    from the bytes a read of the store gives, under the stored ``updated_at``, and kept
-    only once the end is committed."""
-    on_ended = Preparations(store)
-    m = manager(store, clock, on_ended=on_ended)
-    s = m.submit(FakeRun(episodes=3), owner="alice")
-    assert s.ended.wait(30)
-    head = store.sessions.head(s.id)
-    assert head is not None
-    m._forget_ended(s.id)
-    fresh = m.ended_document(s.id)  # read back from the store and encoded again
-    assert fresh is not None
-    assert on_ended.prepared == [(s.id, head.updated_at, fresh[1])]
-    assert on_ended.kept == [(s.id, head.updated_at, "max_episodes")]
-    m.shutdown()
-
-
-def test_an_end_the_store_refuses_keeps_nothing_prepared(store: Store, clock: FakeClock) -> None:
-    """The end's commit fails (a trigger in the real database refuses it): the session is
-    stored as failed, and what was prepared for the refused end is never kept."""
-    conn = sqlite3.connect(store.path)
-    conn.execute("CREATE TRIGGER refuse_end BEFORE UPDATE OF status ON sessions "
-                 "WHEN NEW.status = 'max_episodes' BEGIN SELECT RAISE(ABORT, 'refused'); END")
-    conn.commit()
-    conn.close()
-    on_ended = Preparations(store)
-    m = manager(store, clock, on_ended=on_ended)
-    s = m.submit(FakeRun(episodes=2), owner="alice")
-    assert s.ended.wait(30)
-    view = m.view(s.id)
-    assert view is not None and (view.status, view.reason) == ("failed", REASON_UNSTORABLE)
-    assert len(on_ended.prepared) == 1 and b'"status":"max_episodes"' in on_ended.prepared[0][2]
-    assert on_ended.kept == [] and s.id not in m._ended
     m.shutdown()
 
 

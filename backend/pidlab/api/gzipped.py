@@ -82,13 +82,8 @@ class HeadCache:
                 self._items.move_to_end(key)
                 return found
         made = CompressedHead(head)
-        self.put(key, made)
-        return made
-
-    def put(self, key: Hashable, made: CompressedHead) -> None:
-        """Keep ``made`` for ``key`` (unless one is kept already, or it is too big)."""
         if made.nbytes > self._budget // 8:
-            return
+            return made
         with self._lock:
             if key not in self._items:
                 self._items[key] = made
@@ -96,6 +91,7 @@ class HeadCache:
             while self._bytes > self._budget:
                 _, old = self._items.popitem(last=False)
                 self._bytes -= old.nbytes
+        return made
 
 
 def accepts_gzip(headers: Headers) -> bool:

@@ -116,7 +116,7 @@ def create_app(settings: Settings | None = None, *, freeze: bool = False) -> Fas
     try:
         store = Store(settings.database_path, max_results_per_owner=settings.max_saved,
                       max_result_bytes_per_owner=settings.max_saved_bytes)
-        manager = SessionManager(store, settings, on_ended=sessions.prepare_ended)
+        manager = SessionManager(store, settings)
     except BaseException:
         lock.release()
         raise

@@ -83,12 +83,6 @@ FINISH_WAIT_SECONDS = 0.1
 #: waits for at most the next episode. A flush that falls due is handed over at once.
 WRITER_BATCH_SECONDS = 0.005
 
-#: ``on_ended`` of :class:`SessionManager`: given an ended session's id, its ``updated_at``
-#: and its encoded document as its end is about to be committed, prepare what its readers
-#: will need (the API compresses the document's head), on a thread of its own while the
-#: commit runs; the call it returns keeps that, and is made only once the end is stored.
-OnEnded = Callable[[str, float, bytes], Callable[[], None]]
-
 
 class SessionRunLike(Protocol):
     """What the manager needs of :func:`pidlab.core.jobs.prepare_session`'s result."""
@@ -228,12 +222,8 @@ class SessionManager:
 
     def __init__(self, store: Store, settings: Settings, *, clock: Clock = SYSTEM_CLOCK,
                  light_cost: float = LIGHT_COST,
-                 writer_batch: float = WRITER_BATCH_SECONDS,
-                 on_ended: OnEnded | None = None) -> None:
+                 writer_batch: float = WRITER_BATCH_SECONDS) -> None:
         self.store = store
-        self._on_ended = on_ended
-        # on_ended's own thread: the writer may be busy with other sessions' episodes
-        self._preparer = ThreadPoolExecutor(max_workers=1, thread_name_prefix="pidlab-ended")
         self.settings = settings
         self._clock = clock
         self._writer_batch = writer_batch
@@ -622,21 +612,18 @@ class SessionManager:
             s.buffer.summary = summary
             now = self._clock.time()
             flush = s.buffer.take()
-            body: bytes | None = None
-            prepared: Future[Callable[[], None]] | None = None
+            episodes: list[dict[str, Any]] | None = None
             try:
                 progress = progress_text(summary)  # encoded once: stored, and kept below
-                body = self._ended_body(s, status, reason, progress)
-                if body is not None and self._on_ended is not None and not self._closing:
-                    prepared = self._preparer.submit(self._on_ended, s.id, now, body)
                 self.store.sessions.save(
                     s.id, updated_at=now, status=status, reason=reason, episodes=flush.episodes,
                     progress=progress, best=flush.best, best_trajectory=trajectory,
                 )
                 s.buffer.committed(flush)
+                episodes = list(s.buffer.episodes)
             except Exception:  # e.g. a non-finite number in the core's results
                 log.exception("could not store the end of session %s", s.id[:8])
-                status, reason, body = SessionStatus.FAILED, REASON_UNSTORABLE, None
+                status, reason = SessionStatus.FAILED, REASON_UNSTORABLE
                 s.buffer.rollback()
                 try:  # what was stored before is known to be storable
                     self.store.sessions.save(s.id, updated_at=now, status=status, reason=reason,
@@ -646,43 +633,31 @@ class SessionManager:
             s.state = SessionState(status, reason, now)
             s.closed = True
         s.hub.close(end_frame(status, reason))
-        if body is not None and not self._closing:
-            self._keep_finished(s, now, body, prepared)
+        if episodes is not None and not self._closing:
+            self._keep_finished(s, now, status, reason, episodes, progress)
         with self._lock:
             if self._live.get(s.id) is s:
                 del self._live[s.id]
         s.ended.set()
 
-    def _ended_body(self, s: LiveSession, status: SessionStatus, reason: str | None,
-                    progress: str) -> bytes | None:
-        """The document a read of the end about to be committed will give, encoded.
+    def _keep_finished(self, s: LiveSession, updated_at: float, status: SessionStatus,
+                       reason: str | None, episodes: list[dict[str, Any]], progress: str) -> None:
+        """Encode and keep the document a read of the just-committed end would give.
 
-        Its owner's page, or a client waiting for the end, reads it next. Made from what is
-        in memory (the setup encoded at creation, the final progress as it is stored, the
-        episodes), it is the stored copy's bytes in a fraction of the time
-        (:func:`finished_document`); ``None`` when it cannot be made so.
+        Its owner's page, or a polling client, reads it next. Made from what is in memory
+        (the setup encoded at creation, the final progress as just stored, the episodes),
+        it is the stored copy's bytes in a fraction of the time (:func:`finished_document`).
         """
         if s.setup is None:
-            return None
+            return
         try:
-            return finished_document(s.id, status, reason, list(s.buffer.episodes), s.setup,
-                                     progress.encode())
+            body = finished_document(s.id, status, reason, episodes, s.setup, progress.encode())
         except (TypeError, ValueError):  # deliberate: a read goes to the store, and says why
             log.debug("session %s: its document was not kept", s.id[:8], exc_info=True)
-            return None
-
-    def _keep_finished(self, s: LiveSession, updated_at: float, body: bytes,
-                       prepared: Future[Callable[[], None]] | None) -> None:
-        """Keep the just-committed end's document, and what ``on_ended`` prepared for it."""
+            return
         with self._lock:
-            if self._live.get(s.id) is not s:  # deleted meanwhile
-                return
-            self._keep(s.id, updated_at, body)
-        if prepared is not None:
-            try:
-                prepared.result()()
-            except Exception:  # deliberate: the first reader makes it instead
-                log.exception("session %s: what was prepared for its readers failed", s.id[:8])
+            if self._live.get(s.id) is s:  # not deleted meanwhile
+                self._keep(s.id, updated_at, body)
 
     # -- shutdown ------------------------------------------------------------------
     def shutdown(self, timeout: float | None = None) -> None:
@@ -712,7 +687,6 @@ class SessionManager:
         # a worker still inside one long episode finishes it and writes nothing more
         self._executor.shutdown(wait=False, cancel_futures=True)
         self._writer.shutdown(wait=False)
-        self._preparer.shutdown(wait=False)
 
 
 class _Writes:

@@ -6,9 +6,7 @@ import asyncio
 import contextlib
 import csv
 import io
-from collections.abc import Callable
 from dataclasses import dataclass
-from functools import partial
 from typing import Annotated, Any, Literal
 
 from fastapi import APIRouter, Query, Request
@@ -16,7 +14,7 @@ from starlette.concurrency import run_in_threadpool
 from starlette.responses import Response
 
 from pidlab.api.deps import CoreDep, CredentialsDep, IdentityDep, ManagerDep
-from pidlab.api.gzipped import MINIMUM_SIZE, CompressedHead, HeadCache, accepts_gzip
+from pidlab.api.gzipped import MINIMUM_SIZE, HeadCache, accepts_gzip
 from pidlab.api.present import iso, joined_tail, owner_names, service_fields, session_document
 from pidlab.api.problems import Conflict, Forbidden, NotFound
 from pidlab.api.responses import JSONResponse, RawJSONResponse, download
@@ -115,19 +113,6 @@ def _document(manager: SessionManager, credentials: Credentials, identity: Ident
 
 #: Ended documents' compressed heads (:mod:`pidlab.api.gzipped`), by version.
 _COMPRESSED = HeadCache()
-
-
-def prepare_ended(session_id: str, updated_at: float, core: bytes) -> Callable[[], None]:
-    """The manager's ``on_ended``: compress an ended session's document head for its
-    readers while its end is committed (zlib and SQLite both let go of the interpreter
-    lock), so the first read, often a client waiting for that end, finds it made."""
-    if len(core) < MINIMUM_SIZE:
-        return _nothing
-    return partial(_COMPRESSED.put, (session_id, updated_at), CompressedHead(core[:-1]))
-
-
-def _nothing() -> None:
-    return None
 
 
 def _document_response(manager: SessionManager, credentials: Credentials, identity: Identity,
