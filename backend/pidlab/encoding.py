@@ -124,11 +124,9 @@ def dumps(obj: Any, *, indent: bool = False) -> bytes:
         raise
     # orjson writes every NaN and infinity (Python, numpy scalar or array) as ``null``, so
     # output without ``null`` is all finite and needs no walk: an episode frame (~100 µs
-    # of walking, more than orjson's own encoding) is checked for free. Output with as
-    # many nulls as ``obj`` holds Nones is too (see :func:`_check_child`: a session's
-    # progress, with 6 Nones in its comparison, in 163 µs instead of 296). Other output
-    # with a ``null`` (a NaN, or the word in a string) is walked to tell which it is.
-    if b"null" in text and _nones(obj) != text.count(b"null"):
+    # of walking, more than orjson's own encoding) is checked for free. Output with a
+    # ``null`` (a None, or the word in a string) is walked to tell which it is.
+    if b"null" in text:
         _check(obj, "")
     return text
 
