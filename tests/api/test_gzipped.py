@@ -1,7 +1,8 @@
 """Ended session documents served gzipped from a head compressed once (``api/gzipped.py``).
 
 The reference is Python's own ``gzip``/``zlib`` decompression, and the same document read
-uncompressed from the real server.
+uncompressed from the real server. Both ways deflate with ISA-L (``isal``), checked against
+its own compression of the plain text (zlib's differs).
 """
 
 from __future__ import annotations
@@ -13,8 +14,9 @@ import zlib
 
 import httpx
 import pytest
+from isal import isal_zlib
 
-from pidlab.api.gzipped import CompressedHead, HeadCache
+from pidlab.api.gzipped import LEVEL, CompressedHead, HeadCache
 
 from .support import LiveServer, wait_until_done
 
@@ -80,3 +82,37 @@ def test_an_ended_session_is_served_gzipped_to_each_reader(server: LiveServer) -
     assert owner.patch(path, json={"name": "run A"}).status_code == 200
     assert json.loads(gzip.decompress(_raw(owner, path, "gzip")[1]))["name"] == "run A"
     assert owner.get(path).json() == {**mine, "name": "run A"}  # httpx decodes it itself
+
+
+def _isal_gzip(text: bytes) -> bytes:
+    deflate = isal_zlib.compressobj(LEVEL, isal_zlib.DEFLATED, 16 + isal_zlib.MAX_WBITS)
+    return deflate.compress(text) + deflate.flush()
+
+
+def _zlib_gzip(text: bytes) -> bytes:
+    deflate = zlib.compressobj(LEVEL, zlib.DEFLATED, 16 + zlib.MAX_WBITS)
+    return deflate.compress(text) + deflate.flush()
+
+
+def test_a_compressed_head_is_deflated_by_isal() -> None:
+    head = b'{"episodes":[' + b"0.123456789," * 5000
+    deflate = isal_zlib.compressobj(LEVEL, isal_zlib.DEFLATED, -isal_zlib.MAX_WBITS)
+    start = deflate.compress(head) + deflate.flush(isal_zlib.Z_SYNC_FLUSH)
+    stream = CompressedHead(head).finish(b"]}")
+    assert stream[10:].startswith(start)  # after the gzip header
+    deflate = zlib.compressobj(LEVEL, zlib.DEFLATED, -zlib.MAX_WBITS)
+    assert not stream[10:].startswith(deflate.compress(head) + deflate.flush(zlib.Z_SYNC_FLUSH))
+
+
+def test_the_app_gzips_other_responses_with_isal(server: LiveServer) -> None:
+    """Any large response (here the OpenAPI schema) goes through the app's middleware:
+    byte for byte ISA-L's gzip of the plain text, not zlib's, and readable by ``gzip``."""
+    client = server.client()
+    headers, plain = _raw(client, "/openapi.json", "identity")
+    assert "content-encoding" not in headers and len(plain) > 10_000
+    headers, zipped = _raw(client, "/openapi.json", "gzip")
+    assert headers["content-encoding"] == "gzip" and int(headers["content-length"]) == len(zipped)
+    assert gzip.decompress(zipped) == plain
+    assert zipped == _isal_gzip(plain) != _zlib_gzip(plain)
+    small = _raw(client, "/api/health", "gzip")[0]  # under the minimum size: sent as it is
+    assert "content-encoding" not in small

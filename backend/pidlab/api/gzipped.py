@@ -12,6 +12,13 @@ opening one student's session reads it thirty times).
 compressed) final deflate block, then the gzip trailer, whose CRC-32 continues the head's:
 one valid gzip stream (RFC 1951 §3.2.4, RFC 1952) of the whole text, made in microseconds.
 The tail is a few hundred bytes; compressing it would save almost nothing.
+
+Both these heads and the app's other gzipped responses (:class:`GZipMiddleware`) are
+deflated by ISA-L (``isal``) rather than zlib: the same format, read by any gzip reader,
+in about a fifth of the time (a finished catamaran session's 55 kB document: 0.10 against
+0.45 ms at level 1, and 19.2 kB against 20.2 kB). A server answering ``POST ?wait``
+answered 1.0–1.3 ms sooner, most of it more than the compression itself took (interleaved
+servers, one of each way: 21.34 and 21.39 against 20.30 and 20.08 ms).
 """
 
 from __future__ import annotations
@@ -22,9 +29,13 @@ import zlib
 from collections import OrderedDict
 from collections.abc import Hashable
 
+from isal import isal_zlib
 from starlette.datastructures import Headers
+from starlette.middleware import gzip as starlette_gzip
+from starlette.types import Receive, Scope, Send
 
-#: The app's ``GZipMiddleware`` level (fast; a document's numbers compress well anyway).
+#: The deflate level of every gzipped response (ISA-L's are 0 to 3; 1 is fast, and a
+#: document's numbers compress well anyway).
 LEVEL = 1
 #: Documents smaller than this go uncompressed, as ``GZipMiddleware``'s ``minimum_size``.
 MINIMUM_SIZE = 1024
@@ -42,8 +53,8 @@ class CompressedHead:
     __slots__ = ("_start", "_crc", "_size")
 
     def __init__(self, head: bytes, level: int = LEVEL) -> None:
-        deflate = zlib.compressobj(level, zlib.DEFLATED, -zlib.MAX_WBITS)
-        self._start = _HEADER + deflate.compress(head) + deflate.flush(zlib.Z_SYNC_FLUSH)
+        deflate = isal_zlib.compressobj(level, isal_zlib.DEFLATED, -isal_zlib.MAX_WBITS)
+        self._start = _HEADER + deflate.compress(head) + deflate.flush(isal_zlib.Z_SYNC_FLUSH)
         self._crc = zlib.crc32(head)
         self._size = len(head)
 
@@ -97,3 +108,28 @@ class HeadCache:
 def accepts_gzip(headers: Headers) -> bool:
     """Would the app's ``GZipMiddleware`` compress a response to this request?"""
     return "gzip" in headers.get("Accept-Encoding", "")
+
+
+class GZipResponder(starlette_gzip.GZipResponder):
+    """Starlette's gzip responder, deflating with ISA-L (see the module)."""
+
+    @property
+    def compressor(self) -> isal_zlib.Compress:  # type: ignore[override]
+        if self._compressor is None:
+            self._compressor = isal_zlib.compressobj(  # type: ignore[assignment]
+                self.compresslevel, isal_zlib.DEFLATED, 16 + isal_zlib.MAX_WBITS)
+        return self._compressor  # type: ignore[return-value]
+
+
+class GZipMiddleware(starlette_gzip.GZipMiddleware):
+    """Starlette's ``GZipMiddleware`` (what it compresses, and when), with
+    :class:`GZipResponder`: ISA-L's deflate."""
+
+    async def __call__(self, scope: Scope, receive: Receive, send: Send) -> None:
+        if scope["type"] != "http" or not accepts_gzip(Headers(scope=scope)):
+            await super().__call__(scope, receive, send)
+            return
+        responder = GZipResponder(self.app, self.minimum_size, compresslevel=self.compresslevel,
+                                  thread_minimum_size=self.thread_minimum_size,
+                                  exclude_content_types=self.exclude_content_types)
+        await responder(scope, receive, send)

@@ -15,7 +15,6 @@ from typing import Any
 from fastapi import FastAPI
 from starlette.concurrency import run_in_threadpool
 from starlette.datastructures import Headers
-from starlette.middleware.gzip import GZipMiddleware
 from starlette.responses import FileResponse, Response
 from starlette.staticfiles import StaticFiles
 from starlette.types import Scope
@@ -160,10 +159,10 @@ def create_app(settings: Settings | None = None, *, freeze: bool = False) -> Fas
     app.state.draining = Draining()  # started by pidlab.server.Server as it shuts down
     errors.install(app)
     app.add_middleware(GateMiddleware, gate=gate)
-    # level 1: a finished session's 55 KB document packs to 20.2 KB in 0.5 ms, against
-    # 18.4 KB in 1.8 ms at level 6; on a lab's network the CPU is the scarcer of the two.
-    # Ended session documents come compressed already (pidlab.api.gzipped), as it would.
-    app.add_middleware(GZipMiddleware, minimum_size=gzipped.MINIMUM_SIZE,
+    # level 1: a finished session's 55 KB document packs to 19.2 KB in 0.1 ms (ISA-L;
+    # zlib's level 6: 18.4 KB in 1.8 ms); on a lab's network the CPU is the scarcer of the
+    # two. Ended session documents come compressed already (pidlab.api.gzipped), as it would.
+    app.add_middleware(gzipped.GZipMiddleware, minimum_size=gzipped.MINIMUM_SIZE,
                        compresslevel=gzipped.LEVEL)
     for module in (health, plants, probes, simulations, boundary, convergence, sessions, stream,
                    access, analysis, vendor, presets, classroom):
