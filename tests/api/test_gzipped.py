@@ -10,6 +10,8 @@ from __future__ import annotations
 import gzip
 import json
 import os
+import threading
+import time
 import zlib
 
 import httpx
@@ -17,8 +19,9 @@ import pytest
 from isal import isal_zlib
 
 from pidlab.api.gzipped import LEVEL, CompressedHead, HeadCache
+from pidlab.api.routes import sessions as session_routes
 
-from .support import LiveServer, wait_until_done
+from .support import LiveServer, deadline_loop, wait_until_done
 
 
 @pytest.mark.parametrize("tail_size", [0, 1, 200, 65535, 65536, 200_000])
@@ -46,6 +49,21 @@ def test_the_cache_keeps_heads_within_its_budget() -> None:
     assert gzip.decompress(cache.get("a", heads[0]).finish(b"}")) == heads[0] + b"}"
     too_big = HeadCache(budget=8 * size - 8)  # an eighth is less than one head: none kept
     assert too_big.get("b", heads[0]) is not too_big.get("b", heads[0])
+
+
+def test_a_second_reader_waits_for_the_head_being_compressed() -> None:
+    """Two threads asking for one key at once: the head is compressed once, and both get
+    that one (without the wait, the second would compress its own)."""
+    head = os.urandom(48 * 2**20)  # tens of milliseconds to deflate
+    cache = HeadCache(budget=16 * len(head))
+    got: list[CompressedHead] = []
+    first = threading.Thread(target=lambda: got.append(cache.get("k", head)))
+    first.start()
+    time.sleep(0.003)  # the first one is compressing now
+    second = cache.get("k", head)
+    first.join()
+    assert got == [second] and got[0] is second
+    assert gzip.decompress(second.finish(b"")) == head
 
 
 def _raw(client: httpx.Client, path: str, encoding: str) -> tuple[httpx.Headers, bytes]:
@@ -116,3 +134,26 @@ def test_the_app_gzips_other_responses_with_isal(server: LiveServer) -> None:
     assert zipped == _isal_gzip(plain) != _zlib_gzip(plain)
     small = _raw(client, "/api/health", "gzip")[0]  # under the minimum size: sent as it is
     assert "content-encoding" not in small
+
+
+def test_a_just_ended_sessions_head_is_compressed_before_its_first_read(server: LiveServer
+                                                                       ) -> None:
+    """As a session ends, its worker compresses the document's head for the first gzip
+    reader (``prepare_ended``): here it is in the cache although nobody read the document
+    gzipped, and the first gzip read is that head plus the reader's tail."""
+    client = server.client()
+    answer = client.post("/api/sessions", params={"wait": 30},
+                         json={"plant": "catamaran", "max_episodes": 5},
+                         headers={"Accept-Encoding": "identity"})
+    assert answer.status_code == 201 and "content-encoding" not in answer.headers
+    sid = answer.json()["id"]
+    head = server.app.state.store.sessions.head(sid)
+    cache = session_routes._COMPRESSED
+    assert head is not None
+    for _ in deadline_loop(30):
+        if (sid, head.updated_at) in cache._items:
+            break
+    prepared = cache._items[(sid, head.updated_at)]
+    zipped = _raw(client, f"/api/sessions/{sid}", "gzip")[1]
+    assert zipped.startswith(prepared._start)
+    assert json.loads(gzip.decompress(zipped)) == answer.json()

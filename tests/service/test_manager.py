@@ -243,6 +243,36 @@ def test_a_real_sessions_kept_document_is_the_stored_copys(store: Store, clock: 
     m.shutdown()
 
 
+def test_the_kept_document_is_handed_on_once_the_end_is_announced(store: Store,
+                                                                  clock: FakeClock) -> None:
+    """``on_document_kept`` gets the kept document, with the version the store holds,
+    after ``ended`` is set (a reader is not held up by what it does); one that fails
+    changes nothing for the session."""
+    m = manager(store, clock)
+    calls: list[tuple[str, float, bytes, bool]] = []
+
+    def kept(session_id: str, updated_at: float, body: bytes) -> None:
+        calls.append((session_id, updated_at, body, live.ended.is_set()))
+
+    m.on_document_kept = kept
+    live = m.submit(FakeRun(episodes=3), owner="alice")
+    assert live.ended.wait(30)
+    wait_for(lambda: calls)
+    head = store.sessions.head(live.id)
+    assert head is not None
+    assert calls == [(live.id, head.updated_at, m._ended[live.id][1], True)]
+
+    def broken(session_id: str, updated_at: float, body: bytes) -> None:
+        raise RuntimeError("a bug in the API's preparation")
+
+    m.on_document_kept = broken
+    live = m.submit(FakeRun(episodes=2), owner="alice")
+    assert live.ended.wait(30) and live.id in m._ended
+    found = m.ended_document(live.id)
+    assert found is not None and found[0].status == "max_episodes"
+    m.shutdown()
+
+
 @pytest.mark.parametrize(("setup", "progress", "episodes", "reason"), [
     ({"request": {"plant": "x"}, "jacobian": [[1.0]]}, {"gains": {"Kp": [[2.0]]}, "best_cost": None},
      [{"index": 1, "cost": 0.5, "gains": {"Kp": [[1.0]]}}], None),

@@ -41,6 +41,9 @@ LEVEL = 1
 MINIMUM_SIZE = 1024
 #: The compressed heads kept, in bytes (a catamaran session's: about 8 kB).
 CACHE_BYTES = 8 * 2**20
+#: How long a reader waits for a head another thread is compressing (a large document's
+#: takes a few milliseconds) before it compresses its own.
+MAKING_WAIT_SECONDS = 1.0
 
 # ID1 ID2 CM=deflate FLG=0 MTIME=0 XFL=0 OS=255 (unknown)
 _HEADER = b"\x1f\x8b\x08\x00\x00\x00\x00\x00\x00\xff"
@@ -78,13 +81,15 @@ class CompressedHead:
 
 class HeadCache:
     """Compressed heads by key (e.g. a session's id and last update), least recently used
-    out first, within :data:`CACHE_BYTES`. Thread-safe; compresses outside its lock."""
+    out first, within :data:`CACHE_BYTES`. Thread-safe; compresses outside its lock, and a
+    key's head once: a second caller meanwhile waits for the first one's."""
 
     def __init__(self, budget: int = CACHE_BYTES) -> None:
         self._budget = budget
         self._items: OrderedDict[Hashable, CompressedHead] = OrderedDict()
         self._bytes = 0
         self._lock = threading.Lock()
+        self._making: dict[Hashable, threading.Event] = {}
 
     def get(self, key: Hashable, head: bytes) -> CompressedHead:
         with self._lock:
@@ -92,16 +97,26 @@ class HeadCache:
             if found is not None:
                 self._items.move_to_end(key)
                 return found
-        made = CompressedHead(head)
-        if made.nbytes > self._budget // 8:
-            return made
-        with self._lock:
-            if key not in self._items:
-                self._items[key] = made
-                self._bytes += made.nbytes
-            while self._bytes > self._budget:
-                _, old = self._items.popitem(last=False)
-                self._bytes -= old.nbytes
+            making = self._making.get(key)
+            if making is None:
+                self._making[key] = threading.Event()
+        if making is not None:  # being compressed by another thread: it takes far less
+            making.wait(MAKING_WAIT_SECONDS)
+            with self._lock:
+                found = self._items.get(key)
+            return found if found is not None else CompressedHead(head)
+        try:
+            made = CompressedHead(head)
+            with self._lock:
+                if made.nbytes <= self._budget // 8 and key not in self._items:
+                    self._items[key] = made
+                    self._bytes += made.nbytes
+                while self._bytes > self._budget:
+                    _, old = self._items.popitem(last=False)
+                    self._bytes -= old.nbytes
+        finally:
+            with self._lock:
+                self._making.pop(key).set()
         return made
 
 

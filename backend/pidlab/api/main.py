@@ -116,6 +116,7 @@ def create_app(settings: Settings | None = None, *, freeze: bool = False) -> Fas
         store = Store(settings.database_path, max_results_per_owner=settings.max_saved,
                       max_result_bytes_per_owner=settings.max_saved_bytes)
         manager = SessionManager(store, settings)
+        manager.on_document_kept = sessions.prepare_ended
     except BaseException:
         lock.release()
         raise

@@ -243,6 +243,10 @@ class SessionManager:
         # id → (updated_at, encoded document) of ended sessions, least recently read first
         self._ended: OrderedDict[str, tuple[float, bytes]] = OrderedDict()
         self._ended_bytes = 0
+        #: Called with (id, updated_at, document) on a session's worker once its end is
+        #: announced and its document kept: the API prepares what the first reader of
+        #: that document will need (its gzip) while the reader is on its way.
+        self.on_document_kept: Callable[[str, float, bytes], None] | None = None
         self.recovered = store.sessions.recover_interrupted(
             now=clock.time(), running_reason=REASON_DIED_RUNNING,
             queued_reason=REASON_DIED_QUEUED,
@@ -633,31 +637,41 @@ class SessionManager:
             s.state = SessionState(status, reason, now)
             s.closed = True
         s.hub.close(end_frame(status, reason))
+        kept = None
         if episodes is not None and not self._closing:
-            self._keep_finished(s, now, status, reason, episodes, progress)
+            kept = self._keep_finished(s, now, status, reason, episodes, progress)
         with self._lock:
             if self._live.get(s.id) is s:
                 del self._live[s.id]
         s.ended.set()
+        if kept is not None and self.on_document_kept is not None:
+            try:
+                self.on_document_kept(s.id, now, kept)
+            except Exception:  # deliberate: a reader makes what was not prepared
+                log.exception("session %s: preparing its document failed", s.id[:8])
 
     def _keep_finished(self, s: LiveSession, updated_at: float, status: SessionStatus,
-                       reason: str | None, episodes: list[dict[str, Any]], progress: str) -> None:
-        """Encode and keep the document a read of the just-committed end would give.
+                       reason: str | None, episodes: list[dict[str, Any]], progress: str
+                       ) -> bytes | None:
+        """Encode and keep the document a read of the just-committed end would give; return
+        it (``None``: not kept).
 
         Its owner's page, or a polling client, reads it next. Made from what is in memory
         (the setup encoded at creation, the final progress as just stored, the episodes),
         it is the stored copy's bytes in a fraction of the time (:func:`finished_document`).
         """
         if s.setup is None:
-            return
+            return None
         try:
             body = finished_document(s.id, status, reason, episodes, s.setup, progress.encode())
         except (TypeError, ValueError):  # deliberate: a read goes to the store, and says why
             log.debug("session %s: its document was not kept", s.id[:8], exc_info=True)
-            return
+            return None
         with self._lock:
-            if self._live.get(s.id) is s:  # not deleted meanwhile
-                self._keep(s.id, updated_at, body)
+            if self._live.get(s.id) is not s:  # deleted meanwhile
+                return None
+            self._keep(s.id, updated_at, body)
+        return body
 
     # -- shutdown ------------------------------------------------------------------
     def shutdown(self, timeout: float | None = None) -> None:

@@ -115,6 +115,16 @@ def _document(manager: SessionManager, credentials: Credentials, identity: Ident
 _COMPRESSED = HeadCache()
 
 
+def prepare_ended(session_id: str, updated_at: float, core: bytes) -> None:
+    """Compress a just-ended session's document head for its first gzip reader
+    (``SessionManager.on_document_kept``, on the session's worker): the owner's page, or a
+    client waiting for the end (``?wait``), is on its way to read it, and the head is ready
+    before the read gets there (one ``POST ?wait`` of a catamaran session: 0.2–0.3 ms
+    sooner)."""
+    if len(core) >= MINIMUM_SIZE:
+        _COMPRESSED.get((session_id, updated_at), core[:-1])
+
+
 def _document_response(manager: SessionManager, credentials: Credentials, identity: Identity,
                        session_id: str, private_sessions: bool, gzip: bool) -> Response | None:
     """:func:`_document` as a response; an ended one already gzipped when the reader takes
