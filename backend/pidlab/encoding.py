@@ -66,12 +66,17 @@ def _check_child(value: Any, path: str) -> None:
 
 _SCALARS = frozenset({float, int, bool, str})
 _SCALARS_OR_NONE = _SCALARS | {type(None)}
+#: The longest list of containers :func:`dumps` counts the Nones of before it encodes the
+#: parts instead: a session's summary, its comparison's large arrays and short lists, is
+#: counted in 42 µs (encoded by parts: 190 µs), while a document's 52 episodes, each a
+#: few small lists, are encoded by parts faster than they are counted.
+_COUNT_FANOUT = 16
 
 
 def _nones(obj: Any) -> int | None:
     """How many Nones ``obj`` holds as values (so how many nulls orjson writes for them);
-    ``None`` when that cannot be told without a full walk (an object orjson encodes its
-    own way, a numpy array of objects)."""
+    ``None`` when that cannot be told quickly: an object orjson encodes its own way, a
+    numpy array of objects, a list of more than :data:`_COUNT_FANOUT` containers."""
     kind = type(obj)
     if obj is None:
         return 1
@@ -83,6 +88,8 @@ def _nones(obj: Any) -> int | None:
             return 0
         if kinds <= _SCALARS_OR_NONE:
             return obj.count(None)
+        if len(obj) > _COUNT_FANOUT:
+            return None
         values: Any = obj
     elif kind is dict:
         values = obj.values()
@@ -125,9 +132,13 @@ def dumps(obj: Any, *, indent: bool = False) -> bytes:
     # orjson writes every NaN and infinity (Python, numpy scalar or array) as ``null``, so
     # output without ``null`` is all finite and needs no walk: an episode frame (~100 µs
     # of walking, more than orjson's own encoding) is checked for free. Output with a
-    # ``null`` (a None, or the word in a string) is walked to tell which it is.
+    # ``null`` (a None, or the word in a string) has its Nones counted, when that is quick
+    # (no long list of containers), and is walked, to tell which it is, when they do not
+    # account for every null.
     if b"null" in text:
-        _check(obj, "")
+        nones = _nones(obj)
+        if nones is None or nones != text.count(b"null"):  # (counting 55 kB takes 36 µs)
+            _check(obj, "")
     return text
 
 

@@ -157,3 +157,17 @@ def test_a_document_with_one_null_more_than_its_nones_is_walked(wrap, bad):
     NaN or infinity, written as null) and the number is still found."""
     with pytest.raises(NonFiniteError):
         dumps(wrap(bad))
+
+
+@pytest.mark.parametrize("bad", BAD, ids=["nan", "inf", "-inf"])
+def test_a_summary_counted_whole_still_has_its_non_finite_number_found_and_named(bad):
+    """A session summary (short lists, large arrays: no long list of containers) has its
+    Nones counted as a whole; one null more than them, and the number is found where it is."""
+    side = {"trajectory": {"t": np.linspace(0, 1, 300), "y": np.ones((300, 2))},
+            "settling_time": [None, 1.5], "eigenvalues": [[0.5, 0.1]] * 8}
+    summary = {"reason": None, "comparison": {"pid": side, "baseline": {**side}}}
+    assert loads(dumps(summary))["comparison"]["pid"]["settling_time"] == [None, 1.5]
+    summary["comparison"]["baseline"] = {**side, "settling_time": [None, bad]}
+    with pytest.raises(NonFiniteError, match=r"^non-finite number at \.comparison\.baseline"
+                                             r"\.settling_time\[1\]$"):
+        dumps(summary)
