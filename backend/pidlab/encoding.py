@@ -66,17 +66,18 @@ def _check_child(value: Any, path: str) -> None:
 
 _SCALARS = frozenset({float, int, bool, str})
 _SCALARS_OR_NONE = _SCALARS | {type(None)}
-#: The longest list of containers :func:`dumps` counts the Nones of before it encodes the
-#: parts instead: a session's summary, its comparison's large arrays and short lists, is
-#: counted in 42 µs (encoded by parts: 190 µs), while a document's 52 episodes, each a
-#: few small lists, are encoded by parts faster than they are counted.
+#: The longest list of containers :func:`_nones` walks; a longer one (a document's 52
+#: episodes, each a few small lists) is encoded faster than walked, and holds no None if
+#: its JSON holds no null. A session's summary (its comparison's large arrays and short
+#: lists) is counted in 42 µs, against 190 µs to encode its parts again.
 _COUNT_FANOUT = 16
 
 
 def _nones(obj: Any) -> int | None:
     """How many Nones ``obj`` holds as values (so how many nulls orjson writes for them);
     ``None`` when that cannot be told quickly: an object orjson encodes its own way, a
-    numpy array of objects, a list of more than :data:`_COUNT_FANOUT` containers."""
+    numpy array of objects, a list of more than :data:`_COUNT_FANOUT` containers whose JSON
+    holds a null."""
     kind = type(obj)
     if obj is None:
         return 1
@@ -88,8 +89,12 @@ def _nones(obj: Any) -> int | None:
             return 0
         if kinds <= _SCALARS_OR_NONE:
             return obj.count(None)
-        if len(obj) > _COUNT_FANOUT:
-            return None
+        if len(obj) > _COUNT_FANOUT:  # encoded rather than walked: none if no null
+            try:
+                encoded = orjson.dumps(obj, default=_default, option=_OPTIONS)
+            except TypeError:
+                return None
+            return None if b"null" in encoded else 0
         values: Any = obj
     elif kind is dict:
         values = obj.values()

@@ -129,7 +129,11 @@ def test_an_unserialisable_value_is_a_type_error_unless_a_non_finite_number_is_t
     lambda x: {"reason": None, "c": [None, np.array([1.0, x])]},
     lambda x: {"reason": None, "c": [None, {"d": [np.float64(x)]}]},
     lambda x: {"reason": None, "c": (None, [1.0, x], None)},
-], ids=["dict", "rows", "none-key", "word", "object-array", "array", "np-scalar", "tuple"])
+    lambda x: {"reason": None, "episodes": [{"cost": 1.0}] * 40, "c": x},
+    lambda x: {"reason": None, "episodes": [{"cost": 1.0}] * 40 + [{"cost": x}]},
+    lambda x: {"reason": None, "episodes": [{"cost": None}] * 40 + [{"cost": x}]},
+], ids=["dict", "rows", "none-key", "word", "object-array", "array", "np-scalar", "tuple",
+        "beside-long-list", "in-long-list", "in-long-list-of-nones"])
 def test_a_non_finite_number_among_as_many_nulls_as_nones_elsewhere_is_found(wrap, bad):
     """A part whose nulls are all Nones is let through uncounted; one null too many (a
     NaN or an infinity, written as null) has it walked, and the number is found."""
