@@ -16,9 +16,9 @@ The tail is a few hundred bytes; compressing it would save almost nothing.
 Both these heads and the app's other gzipped responses (:class:`GZipMiddleware`) are
 deflated by ISA-L (``isal``) rather than zlib: the same format, read by any gzip reader,
 in about a fifth of the time (a finished catamaran session's 55 kB document: 0.10 against
-0.45 ms at level 1, and 19.2 kB against 20.2 kB). A server answering ``POST ?wait``
-answered 1.0–1.3 ms sooner, most of it more than the compression itself took (interleaved
-servers, one of each way: 21.34 and 21.39 against 20.30 and 20.08 ms).
+0.45 ms at level 1, and 19.2 kB against 20.2 kB). Interleaved servers answering
+``POST ?wait``, one of each way: 21.34 and 21.39 ms with zlib, 20.30 and 20.08 ms with
+ISA-L, more than the 0.35 ms the compression alone accounts for (the rest is not traced).
 """
 
 from __future__ import annotations

@@ -654,7 +654,7 @@ class SessionManager:
                        reason: str | None, episodes: list[dict[str, Any]], progress: str
                        ) -> bytes | None:
         """Encode and keep the document a read of the just-committed end would give; return
-        it (``None``: not kept).
+        it (``None``: it could not be made, or the session was deleted meanwhile).
 
         Its owner's page, or a polling client, reads it next. Made from what is in memory
         (the setup encoded at creation, the final progress as just stored, the episodes),

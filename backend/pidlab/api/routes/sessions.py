@@ -118,8 +118,9 @@ _COMPRESSED = HeadCache()
 def prepare_ended(session_id: str, updated_at: float, core: bytes) -> None:
     """Compress a just-ended session's document head for its first gzip reader
     (``SessionManager.on_document_kept``, on the session's worker): the owner's page, or a
-    client waiting for the end (``?wait``), is on its way to read it, and the head is ready
-    before the read gets there (one ``POST ?wait`` of a catamaran session: 0.2–0.3 ms
+    client waiting for the end (``?wait``), is on its way to read it, and the head is
+    ready when the read gets there (interleaved servers, 30 catamaran sessions each, twice:
+    ``POST ?wait`` 0.5 ms sooner and 0.06 ms later, a poll every 5 ms 0.4 and 0.3 ms
     sooner)."""
     if len(core) >= MINIMUM_SIZE:
         _COMPRESSED.get((session_id, updated_at), core[:-1])
