@@ -51,11 +51,13 @@ def test_the_cache_keeps_heads_within_its_budget() -> None:
     assert too_big.get("b", heads[0]) is not too_big.get("b", heads[0])
 
 
-def test_a_second_reader_waits_for_the_head_being_compressed() -> None:
+@pytest.mark.parametrize("kept", [True, False], ids=["kept", "too-large-to-keep"])
+def test_a_second_reader_waits_for_the_head_being_compressed(kept: bool) -> None:
     """Two threads asking for one key at once: the head is compressed once, and both get
-    that one (without the wait, the second would compress its own)."""
+    that one, whether the cache keeps it or not (without the wait, the second would
+    compress its own)."""
     head = os.urandom(48 * 2**20)  # tens of milliseconds to deflate
-    cache = HeadCache(budget=16 * len(head))
+    cache = HeadCache(budget=16 * len(head) if kept else 2**20)
     got: list[CompressedHead] = []
     first = threading.Thread(target=lambda: got.append(cache.get("k", head)))
     first.start()
@@ -64,6 +66,7 @@ def test_a_second_reader_waits_for_the_head_being_compressed() -> None:
     first.join()
     assert got == [second] and got[0] is second
     assert gzip.decompress(second.finish(b"")) == head
+    assert (cache.get("k", head) is second) == kept
 
 
 def _raw(client: httpx.Client, path: str, encoding: str) -> tuple[httpx.Headers, bytes]:

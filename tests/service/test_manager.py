@@ -273,6 +273,21 @@ def test_the_kept_document_is_handed_on_once_the_end_is_announced(store: Store,
     m.shutdown()
 
 
+def test_a_document_too_large_to_keep_is_not_handed_on(store: Store, clock: FakeClock,
+                                                       monkeypatch: pytest.MonkeyPatch) -> None:
+    """Its readers encode it from the store each time: nothing is prepared for them."""
+    monkeypatch.setattr(sessions_module, "ENDED_DOCUMENT_BYTES", 8 * 100)  # kept: 100 bytes
+    m = manager(store, clock)
+    calls: list[str] = []
+    m.on_document_kept = lambda session_id, updated_at, body: calls.append(session_id)
+    live = m.submit(FakeRun(episodes=3), owner="alice")
+    assert live.ended.wait(30)
+    found = m.ended_document(live.id)
+    assert found is not None and len(found[1]) > 100  # a real document, over the bound
+    assert live.id not in m._ended and calls == []
+    m.shutdown()
+
+
 @pytest.mark.parametrize(("setup", "progress", "episodes", "reason"), [
     ({"request": {"plant": "x"}, "jacobian": [[1.0]]}, {"gains": {"Kp": [[2.0]]}, "best_cost": None},
      [{"index": 1, "cost": 0.5, "gains": {"Kp": [[1.0]]}}], None),

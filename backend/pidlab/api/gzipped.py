@@ -89,7 +89,7 @@ class HeadCache:
         self._items: OrderedDict[Hashable, CompressedHead] = OrderedDict()
         self._bytes = 0
         self._lock = threading.Lock()
-        self._making: dict[Hashable, threading.Event] = {}
+        self._making: dict[Hashable, _Making] = {}
 
     def get(self, key: Hashable, head: bytes) -> CompressedHead:
         with self._lock:
@@ -99,14 +99,13 @@ class HeadCache:
                 return found
             making = self._making.get(key)
             if making is None:
-                self._making[key] = threading.Event()
+                self._making[key] = mine = _Making()
         if making is not None:  # being compressed by another thread: it takes far less
-            making.wait(MAKING_WAIT_SECONDS)
-            with self._lock:
-                found = self._items.get(key)
-            return found if found is not None else CompressedHead(head)
+            if making.done.wait(MAKING_WAIT_SECONDS) and making.head is not None:
+                return making.head  # kept or not (too large), the same head
+            return CompressedHead(head)
         try:
-            made = CompressedHead(head)
+            mine.head = made = CompressedHead(head)
             with self._lock:
                 if made.nbytes <= self._budget // 8 and key not in self._items:
                     self._items[key] = made
@@ -116,8 +115,19 @@ class HeadCache:
                     self._bytes -= old.nbytes
         finally:
             with self._lock:
-                self._making.pop(key).set()
+                del self._making[key]
+            mine.done.set()
         return made
+
+
+class _Making:
+    """A head being compressed: set ``done`` once ``head`` is made (or failed)."""
+
+    __slots__ = ("done", "head")
+
+    def __init__(self) -> None:
+        self.done = threading.Event()
+        self.head: CompressedHead | None = None
 
 
 def accepts_gzip(headers: Headers) -> bool:

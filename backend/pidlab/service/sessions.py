@@ -354,15 +354,17 @@ class SessionManager:
         when its end measures the stability boundary (that takes seconds)."""
         return 0.0 if s.run.measure_boundary else FINISH_WAIT_SECONDS
 
-    def _keep(self, session_id: str, updated_at: float, body: bytes) -> None:
-        """Keep an ended document, least recently read out first (caller holds the lock)."""
+    def _keep(self, session_id: str, updated_at: float, body: bytes) -> bool:
+        """Keep an ended document, least recently read out first (caller holds the lock);
+        return whether it was kept (not one over an eighth of the budget)."""
         if len(body) > ENDED_DOCUMENT_BYTES // 8:
-            return
+            return False
         self._forget_ended(session_id)
         self._ended[session_id] = (updated_at, body)
         self._ended_bytes += len(body)
         while self._ended_bytes > ENDED_DOCUMENT_BYTES:
             self._forget_ended(next(iter(self._ended)))
+        return True
 
     def _forget_ended(self, session_id: str) -> None:
         """Drop a kept ended document (caller holds the lock)."""
@@ -654,7 +656,8 @@ class SessionManager:
                        reason: str | None, episodes: list[dict[str, Any]], progress: str
                        ) -> bytes | None:
         """Encode and keep the document a read of the just-committed end would give; return
-        it (``None``: it could not be made, or the session was deleted meanwhile).
+        it (``None``: it could not be made, was too large to keep, or the session was
+        deleted meanwhile).
 
         Its owner's page, or a polling client, reads it next. Made from what is in memory
         (the setup encoded at creation, the final progress as just stored, the episodes),
@@ -670,8 +673,7 @@ class SessionManager:
         with self._lock:
             if self._live.get(s.id) is not s:  # deleted meanwhile
                 return None
-            self._keep(s.id, updated_at, body)
-        return body
+            return body if self._keep(s.id, updated_at, body) else None
 
     # -- shutdown ------------------------------------------------------------------
     def shutdown(self, timeout: float | None = None) -> None:
